@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 from cosim.accuracy import GEARBOX_FMU, accuracy_table, format_table  # noqa: E402
 from cosim.master import Master  # noqa: E402
 from cosim.sources import RPM, GeneratorLoad, HarmonicTorque  # noqa: E402
+from cosim.torques import connect_torque  # noqa: E402
 
 
 def overhead(n_steps: int) -> None:
@@ -39,8 +40,8 @@ def overhead(n_steps: int) -> None:
         m.add_fmu("gearbox", GEARBOX_FMU, params={"omega1": w1})
         m.add_source("drive", HarmonicTorque(Tm=400.0, Tr=300.0, omega=w1))
         m.add_source("load", HarmonicTorque(Tm=400.0, Tr=300.0, omega=w1))
-        m.connect("drive.T", "gearbox.Td")
-        m.connect("load.T", "gearbox.Tg")
+        connect_torque(m, "drive.T", "gearbox.Td", whole=False)
+        connect_torque(m, "load.T", "gearbox.Tg", whole=False)
         if not record_all:
             m.record("gearbox", ["delta", "Fm"])
         return m
@@ -50,8 +51,8 @@ def overhead(n_steps: int) -> None:
         m.add_fmu("gearbox", GEARBOX_FMU, params={"omega1": w1, "Tdr": 0.0, "Tgr": 0.0})
         m.add_source("drive", HarmonicTorque(Tm=400.0, Tr=0.0, omega=w1))
         m.add_source("gen", GeneratorLoad(law=2, omega2=w1, omega_sync=w1))
-        m.connect("drive.T", "gearbox.Td")
-        m.connect("gen.Tg", "gearbox.Tg")
+        connect_torque(m, "drive.T", "gearbox.Td", whole=False)
+        connect_torque(m, "gen.Tg", "gearbox.Tg", whole=False)
         m.connect("gearbox.omega_g", "gen.omega_g")
         m.record("gearbox", ["delta", "Fm", "omega_g"])
         return m

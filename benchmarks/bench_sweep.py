@@ -29,7 +29,7 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=851, help="speeds (default 851 = 1 rad/s)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunks", type=int, default=None, help="chunks (default = workers)")
-    ap.add_argument("--steps-per-T", type=int, default=64, help="communication steps per forcing period")
+    ap.add_argument("--steps-per-T", type=int, default=1, help="communication steps per forcing period")
     ap.add_argument("--samples-per-T", type=int, default=320, help="window sampling per period")
     ap.add_argument(
         "--n-window", type=int, default=10, help="finely sampled periods at the end of each point"

@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--periods", type=int, default=100)
     args = ap.parse_args(argv)
     st = Settings(
-        t_transient=args.t_transient, n_poincare=args.periods, n_window=4, samples_per_T=160, steps_per_T=32
+        t_transient=args.t_transient, n_poincare=args.periods, n_window=4, samples_per_T=160
     )
     spec = SweepSpec(
         {"omega1": tuple(np.linspace(50, 400, args.nx)), "Tdr": tuple(np.linspace(0, 600, args.ny))},

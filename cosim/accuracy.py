@@ -27,6 +27,7 @@ from gearbox_fmu.parameters import RPM, Parameters
 
 from .master import Master
 from .sources import HarmonicTorque
+from .torques import connect_torque
 
 ROOT = Path(__file__).resolve().parent.parent
 GEARBOX_FMU = ROOT / "build" / "GearRotorBearing.fmu"
@@ -60,8 +61,9 @@ def add_harmonic_gearbox(m: Master, p: Parameters, fmu: str | Path = GEARBOX_FMU
     m.add_fmu("gearbox", fmu, params=fmu_params(p))
     m.add_source("drive", HarmonicTorque(Tm=p.Tdm, Tr=p.Tdr, omega=p.omega1, phi=p.phid))
     m.add_source("load", HarmonicTorque(Tm=p.Tgm, Tr=p.Tgr, omega=p.omega2, phi=p.phig))
-    m.connect("drive.T", "gearbox.Td")
-    m.connect("load.T", "gearbox.Tg")
+    # the sampled signals (whole=False): what this module measures is the master's input handling
+    connect_torque(m, "drive.T", "gearbox.Td", whole=False)
+    connect_torque(m, "load.T", "gearbox.Tg", whole=False)
     return m
 
 

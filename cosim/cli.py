@@ -95,6 +95,7 @@ def build_master(args: argparse.Namespace):
     """
     from .master import Master
     from .sources import RPM, GeneratorLoad, HarmonicTorque, WindTorque
+    from .torques import connect_torque
 
     fmu = Path(args.fmu)
     if not fmu.exists() and fmu.resolve() == DEFAULT_FMU.resolve():
@@ -148,8 +149,8 @@ def build_master(args: argparse.Namespace):
                 omega_sync=w2,
             ),
         )
-        m.connect("drive.T", "gearbox.Td")
-        m.connect("load.Tg", "gearbox.Tg")
+        connect_torque(m, "drive.T", "gearbox.Td")
+        connect_torque(m, "load.Tg", "gearbox.Tg")
         m.connect("gearbox.omega_g", "load.omega_g")
         m.record(
             "gearbox", ["delta", "delta_dot", "Fm", "omega_d", "omega_g", "x1", "y1", "x2", "y2", "contact"]

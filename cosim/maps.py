@@ -38,8 +38,8 @@ from .studies import DEFAULT_FMU, Settings
 
 FULL_SHAPE = (200, 100)
 QUICK_SHAPE = (24, 12)
-FULL_SETTINGS = Settings(t_transient=3.0, n_poincare=100, n_window=5, samples_per_T=160, steps_per_T=32)
-QUICK_SETTINGS = Settings(t_transient=0.3, n_poincare=100, n_window=4, samples_per_T=160, steps_per_T=32)
+FULL_SETTINGS = Settings(t_transient=3.0, n_poincare=100, n_window=5, samples_per_T=160)
+QUICK_SETTINGS = Settings(t_transient=0.3, n_poincare=100, n_window=4, samples_per_T=160)
 
 #: fixed colours of the non-periodic classes
 SPECIAL = {

@@ -468,22 +468,58 @@ class Master:
         return out
 
     # --------------------------------------------------------------------- run
-    def run(self, t_stop: float, progress: bool | None = None) -> xr.Dataset:
+    def run(
+        self,
+        t_stop: float,
+        progress: bool | None = None,
+        schedule: Iterable[tuple[float, float]] | None = None,
+    ) -> xr.Dataset:
         """Simulate from ``start`` to ``t_stop``; returns the recorded Dataset (time × variables).
 
         ``t_stop`` is rounded to a whole number of steps (within 1e-9 of a step).
         progress: True/False, or None for a tqdm bar when the run is expected to last over ~3 s.
+        schedule: communication steps that change during the run, as ``(t_j, H_j)`` pairs: step
+        ``H_j`` from ``t_{j-1}`` (the start for j = 1) to ``t_j``, each span a whole number of
+        steps (within 1e-9 of a step), the last ``t_j`` equal to ``t_stop``; None: ``self.step``
+        throughout.
         """
         self.validate(t_stop)
-        n = int(math.floor((t_stop - self.start) / self.step + 1e-9))
-        if n < 1:
-            raise ValueError(f"stop time {t_stop!r} is less than one step ({self.step!r} s) after the start")
-        loop = _Loop(self, n)
+        times = self._times(t_stop, schedule)
+        loop = _Loop(self, times)
         try:
             data = loop.run(progress)
         finally:
             self.last_loop_stats = loop.stats
-        return self._dataset(loop, data, n)
+        return self._dataset(loop, data, times, schedule is not None)
+
+    def _times(self, t_stop: float, schedule: Iterable[tuple[float, float]] | None) -> np.ndarray:
+        """The communication points of a run (see :meth:`run`)."""
+        if schedule is None:
+            n = int(math.floor((t_stop - self.start) / self.step + 1e-9))
+            if n < 1:
+                raise ValueError(
+                    f"stop time {t_stop!r} is less than one step ({self.step!r} s) after the start"
+                )
+            return self.start + self.step * np.arange(n + 1)
+        parts = [np.array([self.start])]
+        t_prev = self.start
+        for j, (t_j, h_j) in enumerate(schedule):
+            h_j = self._check_step(h_j)
+            if not (math.isfinite(t_j) and t_j > t_prev):
+                raise ValueError(f"schedule entry {j}: time {t_j!r} must be finite and after {t_prev!r}")
+            n = (t_j - t_prev) / h_j
+            if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
+                raise ValueError(
+                    f"schedule entry {j}: [{t_prev!r}, {t_j!r}] s is not a whole number of steps {h_j!r} s"
+                )
+            parts.append(t_prev + h_j * np.arange(1, round(n) + 1))
+            parts[-1][-1] = t_j
+            t_prev = t_j
+        if len(parts) == 1:
+            raise ValueError("schedule is empty")
+        if abs(t_prev - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+            raise ValueError(f"schedule ends at {t_prev!r}, not at the stop time {t_stop!r}")
+        return np.concatenate(parts)
 
     def reset(self, params: Mapping[str, Mapping[str, Any]] | None = None, step: float | None = None) -> None:
         """New parameters for the next run (fmi2Reset happens when it starts); FMUs stay loaded."""
@@ -524,8 +560,7 @@ class Master:
         self.close()
 
     # ----------------------------------------------------------------- results
-    def _dataset(self, loop: _Loop, data: np.ndarray, n: int) -> xr.Dataset:
-        t = self.start + self.step * np.arange(n + 1)
+    def _dataset(self, loop: _Loop, data: np.ndarray, t: np.ndarray, scheduled: bool) -> xr.Dataset:
         dvars = {}
         for j, (cn, vn) in enumerate(loop.rec_names):
             c = self.components[cn]
@@ -549,7 +584,7 @@ class Master:
                 if isinstance(val, (int, float, str, np.integer, np.floating)):
                     params[f"param.{cn}.{k}"] = val
         attrs = {
-            "step": self.step,
+            "step": self.step if not scheduled else "variable (schedule)",
             "order": self.order,
             "inputs": self.inputs,
             "start": self.start,
@@ -601,8 +636,10 @@ class _Loop:
     are evaluated once, vectorised, on the whole time grid (and its midpoints).
     """
 
-    def __init__(self, m: Master, n: int) -> None:
-        self.m, self.n, self.H = m, n, m.step
+    def __init__(self, m: Master, times: np.ndarray) -> None:
+        self.m, self.times = m, times
+        self.n = len(times) - 1
+        self.Hs = np.diff(times)
         self.stats: dict[str, float] = {}
         comps = m.components
         names = m.topological_order() if m.order == "gauss-seidel" else list(comps)
@@ -675,6 +712,7 @@ class _Loop:
         for c in self.seq:
             s = self.slots[c.name]
             plan, plan0 = [], []
+            s["extrapolate"] = []  # (plan entry, c): extrapolation to t_k + c H_k from t_k, t_{k-1}
             for j, v in enumerate(s["ins"]):
                 sc, sv = m.connections[(c.name, v)]
                 ss = self.slots[sc]
@@ -690,8 +728,12 @@ class _Loop:
                     w = (1.0, 0.0)
                 elif c.kind == "fmu":  # held over the step: estimate at t_k + H/2
                     w = (0.5, 0.5) if upstream else (1.5, -0.5)
+                    if not upstream:
+                        s["extrapolate"].append((len(plan), 0.5))
                 else:  # an algebraic source answers at t_{k+1}: estimate there
                     w = (1.0, 0.0) if upstream else (2.0, -1.0)
+                    if not upstream:
+                        s["extrapolate"].append((len(plan), 1.0))
                 plan.append((uj, yi, *w))
             s["plan"] = plan
             s["plan0"] = plan0
@@ -739,17 +781,24 @@ class _Loop:
         for i, v in enumerate(s["outs"]):
             Z[y0 + i] = out[v]
 
-    def _src_step(self, s: dict, t: float) -> None:
+    def _rescale(self, ratio: float) -> None:
+        """Extrapolation weights for a step H_k = ratio · H_{k-1}: y_k + c ratio (y_k − y_{k−1})."""
+        for s in self.slots.values():
+            for j, c in s["extrapolate"]:
+                uj, yi, _, _ = s["plan"][j]
+                s["plan"][j] = (uj, yi, 1.0 + c * ratio, -c * ratio)
+
+    def _src_step(self, s: dict, t: float, H: float) -> None:
         c = s["comp"]
         try:
-            c.obj.do_step(t, self.H)
+            c.obj.do_step(t, H)
         except Exception as exc:
             raise CosimError(c.name, t, f"{type(exc).__name__}: {exc}") from exc
 
     def _tabulate(self, s: dict, t0: float) -> None:
         c = s["comp"]
-        tk = t0 + self.H * np.arange(self.n + 1)
-        tm = tk[:-1] + 0.5 * self.H
+        tk = self.times
+        tm = tk[:-1] + 0.5 * self.Hs
         try:
             ok = c.obj.evaluate(tk)
             om = c.obj.evaluate(tm) if s["msl"].stop > s["msl"].start else None
@@ -800,8 +849,8 @@ class _Loop:
 
     # ------------------------------------------------------------------- loop
     def run(self, progress: bool | None) -> np.ndarray:
-        m, n, H = self.m, self.n, self.H
-        t0 = m.start
+        m, n = self.m, self.n
+        times, Hs = self.times.tolist(), self.Hs.tolist()
         perf = _time.perf_counter
         self._start()
         Z, P = self.Z, self.P
@@ -826,7 +875,9 @@ class _Loop:
         fmu_time = io_time = 0.0
         wall0 = perf()
         for k in range(n):
-            t = t0 + k * H
+            t, H = times[k], Hs[k]
+            if k and H != Hs[k - 1]:  # a new step size (schedule): the extrapolations follow
+                self._rescale(H / Hs[k - 1])
             if TM is not None:  # tabled sources at this step's midpoint
                 Z[tm] = TM[k]
             if TY is not None and not jacobi:  # Gauss-Seidel: they are upstream, already at t_{k+1}
@@ -860,13 +911,13 @@ class _Loop:
                     e = perf()
                     if st > 1:
                         c._check(st, f"fmi2DoStep(t={t:.9g} s, H={H:.9g} s)", t)
-                    self._fmu_read(s, t + H)
+                    self._fmu_read(s, times[k + 1])
                     f = perf()
                     fmu_time += e - b
                     io_time += (b - a) + (f - e)
                 else:
-                    self._src_step(s, t)
-                    self._src_out(s, t + H)
+                    self._src_step(s, t, H)
+                    self._src_out(s, times[k + 1])
             if TY is not None and jacobi:  # Jacobi readers took t_k already
                 P[ty] = Z[ty]
                 Z[ty] = TY[k + 1]
@@ -889,7 +940,7 @@ class _Loop:
             bar.close()
         for s in seq:
             if s["tabled"]:
-                s["comp"].obj.time = t0 + n * H  # the clock, as if stepped
+                s["comp"].obj.time = times[-1]  # the clock, as if stepped
         self.stats = {
             "loop_s": wall,
             "fmu_doStep_s": fmu_time,

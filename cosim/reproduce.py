@@ -74,7 +74,6 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             n_poincare=100,
             n_window=20,
             samples_per_T=320,
-            steps_per_T=32,
             lle_periods=50,
             backend=backend,
         )
@@ -84,7 +83,6 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             n_poincare=100,
             n_window=5,
             samples_per_T=160,
-            steps_per_T=32,
             lle_periods=30,
             backend=backend,
         )
@@ -99,7 +97,6 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             n_poincare=200,
             n_window=20,
             samples_per_T=320,
-            steps_per_T=64,
             lle_periods=100,
             backend=backend,
         )
@@ -109,7 +106,6 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             n_poincare=100,
             n_window=10,
             samples_per_T=320,
-            steps_per_T=64,
             lle_periods=100,
             backend=backend,
         )
@@ -128,7 +124,6 @@ def tiny_plan(backend: str = "fmu", workers: int = 2) -> Plan:
         n_poincare=12,
         n_window=4,
         samples_per_T=160,
-        steps_per_T=32,
         lle_periods=0,
         backend=backend,
     )
@@ -138,7 +133,6 @@ def tiny_plan(backend: str = "fmu", workers: int = 2) -> Plan:
         n_poincare=8,
         n_window=2,
         samples_per_T=160,
-        steps_per_T=32,
         lle_periods=0,
         backend=backend,
     )

@@ -198,17 +198,27 @@ class Source:
 
 
 class HarmonicTorque(Source):
-    """Harmonic torque, paper eq. (7): ``T = Tm + Tr sin(omega t + phi)`` [N.m]."""
+    """Harmonic torque, paper eq. (7): ``T = Tm + Tr sin(omega t + phi)`` [N.m].
+
+    Besides ``T`` it outputs the signal's parts (``T_mean``, ``T_amp``, ``T_omega``, ``T_phase``),
+    constant in time: connected to the gearbox FMU's ``Td``, ``Td_amp``, ``Td_omega``, ``Td_phase``
+    (or the ``Tg`` ones) they hand over the whole signal, so the torque is exact within every
+    communication step of any size (what FMI 2.0's input derivatives approximate by a polynomial).
+    """
 
     name = "HarmonicTorque"
     description = "harmonic torque T = Tm + Tr sin(omega t + phi) (eq. 7 of the SGRBS paper)"
     parameters = {"Tm": TDM, "Tr": TDR, "omega": OMEGA1, "phi": 0.0}
     tunable = frozenset(parameters)
-    outputs = ("T",)
-    units = {"Tm": "N.m", "Tr": "N.m", "omega": "rad/s", "phi": "rad", "T": "N.m"}
+    outputs = ("T", "T_mean", "T_amp", "T_omega", "T_phase")
+    units = {"Tm": "N.m", "Tr": "N.m", "omega": "rad/s", "phi": "rad", "T": "N.m", "T_mean": "N.m",
+             "T_amp": "N.m", "T_omega": "rad/s", "T_phase": "rad"}
     descriptions = {"Tm": "mean torque", "Tr": "torque fluctuation amplitude",
                     "omega": "angular frequency of the fluctuation", "phi": "phase of the fluctuation",
-                    "T": "torque"}
+                    "T": "torque", "T_mean": "the signal's mean part (= Tm)",
+                    "T_amp": "the signal's harmonic amplitude (= Tr)",
+                    "T_omega": "the signal's angular frequency (= omega)",
+                    "T_phase": "the signal's phase at t = 0 (= phi)"}
 
     def _validate(self) -> None:
         p = self._p
@@ -218,7 +228,9 @@ class HarmonicTorque(Source):
 
     def _evaluate(self, t, u):
         p = self._p
-        return {"T": p["Tm"] + p["Tr"] * np.sin(p["omega"] * t + p["phi"])}
+        const = np.ones_like(t)
+        return {"T": p["Tm"] + p["Tr"] * np.sin(p["omega"] * t + p["phi"]), "T_mean": p["Tm"] * const,
+                "T_amp": p["Tr"] * const, "T_omega": p["omega"] * const, "T_phase": p["phi"] * const}
 
 
 class WindTorque(Source):

@@ -89,10 +89,13 @@ def write_ssp(
     name: str = "System",
     step: float | None = None,
     stop: float | None = None,
+    free: Sequence[str] = (),
 ) -> Path:
     """Write an SSP 1.0 archive; ``connections`` as ("comp.output", "comp.input") pairs.
 
-    Raises ValueError if an input of any component is left unconnected or connected twice, or a
+    ``free``: inputs ("comp.input") deliberately left unconnected at their start values; they
+    get no SSD connector, so that no runner sets them (fmpy.ssp sets every input connector).
+    Raises ValueError if any other input is left unconnected, an input is connected twice, or a
     connection names an unknown component or connector.
     """
     path = Path(path)
@@ -110,10 +113,21 @@ def write_ssp(
         if (dc, dv) in seen:
             raise ValueError(f"input {dst!r} connected twice")
         seen[(dc, dv)] = src
+    free_set = set()
+    for ref in free:
+        fc, fv = ref.split(".", 1)
+        if fc not in conns or (fv, "input") not in {(n, k) for n, k, _ in conns[fc]}:
+            raise ValueError(f"free input {ref!r} is not an input of a component")
+        if (fc, fv) in seen:
+            raise ValueError(f"input {ref!r} is both connected and declared free")
+        free_set.add((fc, fv))
     for c in components:
         for n, k, _t in conns[c.name]:
-            if k == "input" and (c.name, n) not in seen:
-                raise ValueError(f"input '{c.name}.{n}' is not connected (fmpy.ssp would wire it wrongly)")
+            if k == "input" and (c.name, n) not in seen and (c.name, n) not in free_set:
+                raise ValueError(
+                    f"input '{c.name}.{n}' is not connected (fmpy.ssp would wire it wrongly); "
+                    "connect it or declare it free"
+                )
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
@@ -125,6 +139,8 @@ def write_ssp(
         )
         cons = ET.SubElement(comp, _q("ssd", "Connectors"))
         for n, k, t in conns[c.name]:
+            if (c.name, n) in free_set:
+                continue
             con = ET.SubElement(cons, _q("ssd", "Connector"), {"name": n, "kind": k})
             ET.SubElement(
                 con, _q("ssc", {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}.get(t, "Real"))
@@ -229,6 +245,10 @@ def master_from_ssp(
             m.add_fmu(c.name, c.fmu, params=c.params)
         for src, dst in system.connections:
             m.connect(src, dst)
+        for c in system.components:  # inputs the SSD leaves unconnected keep their start values
+            for n in m.components[c.name].inputs:
+                if (c.name, n) not in m.connections:
+                    m.leave_unconnected(f"{c.name}.{n}")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -380,7 +400,8 @@ def wind_gearbox_generator_ssp(
         ("gearbox.omega_g", "generator.omega_g"),
         ("gearbox.omega_d", "wind.omega_d"),
     ]
-    return write_ssp(path, comps, conns, name="WindGearboxGenerator")
+    free = [f"gearbox.T{s}_{part}" for s in "dg" for part in ("amp", "omega", "phase")]  # held torques
+    return write_ssp(path, comps, conns, name="WindGearboxGenerator", free=free)
 
 
 __all__ = [

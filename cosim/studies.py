@@ -32,6 +32,9 @@ from gearbox_fmu.parameters import RPM, Parameters
 WINDOW_VARS = ("theta_d", "x1", "y1", "theta_1", "x1_dot", "theta_1_dot", "delta", "delta_dot", "Fm")
 #: signals sampled on the Poincaré section: the 16 states and δ
 POINCARE_VARS = STATE_NAMES + ("delta",)
+#: the gearbox FMU's δ extremes over each communication step
+EXTREMES = ("delta_max", "delta_min")
+
 UNITS = {
     "theta_d": "rad",
     "x1": "m",
@@ -60,7 +63,8 @@ class Settings:
     n_poincare: int = 100  # Poincaré points (periods T) after the transient
     n_window: int = 10  # last periods sampled finely (spectrum, δ extremes, waveforms)
     samples_per_T: int = 320  # window sampling: 16 per mesh period for z1 = 20
-    steps_per_T: int = 64  # FMU communication steps per period outside the window
+    steps_per_T: int = 1  # FMU communication steps per period outside the window (the harmonic
+    #                       torques reach the FMU whole: the step does not change the result)
     h_max: float = 2.0e-5  # internal integrator step bound [s] (FMU parameter h_max)
     lle_periods: int = 0  # periods of the largest Lyapunov exponent (library period map) at points
     #                       with no period <= n_max; 0: the 0-1 test alone decides
@@ -98,6 +102,8 @@ class PointResult:
     w: dict[str, np.ndarray] = field(default_factory=dict)  # window signals, WINDOW_VARS
     Yw: np.ndarray | None = None  # window states (len(t) × 16)
     wall: float = 0.0  # wall time [s]
+    delta_max: float = float("nan")  # δ extremes from the first to the last Poincaré instant [m]
+    delta_min: float = float("nan")
 
     def poincare(self, name: str) -> np.ndarray:
         return self.P[:, POINCARE_VARS.index(name)]
@@ -157,6 +163,8 @@ class LibraryRunner:
             w,
             sol.y,
             time.perf_counter() - t0,
+            sol.delta_max,
+            sol.delta_min,
         )
 
     def close(self) -> None:
@@ -262,10 +270,11 @@ class FMURunner:
     """Operating points through the gearbox FMU and harmonic torque sources (cosim.master).
 
     One Master (one FMU instance) serves every point of a process: each point resets it with
-    the point's parameters, sources and start state. A point is two runs: the transient and
-    the first Poincaré periods at the communication step T/steps_per_T, then the window at
-    T/samples_per_T, started (init_mode 1) from the first run's end state at a multiple of T
-    (the forcing phase there equals the phase at t = 0). Both steps divide T.
+    the point's parameters, sources and start state. A point is one run with three
+    communication steps (:meth:`cosim.master.Master.run`'s schedule): the transient in one step,
+    the Poincaré periods at T/steps_per_T, the window at T/samples_per_T. The sources hand the
+    FMU their whole harmonic signals (:func:`cosim.torques.connect_torque`), so the steps change nothing in
+    the trajectory: it is the library's (same grid, same torque law).
     """
 
     def __init__(self, fmu: str | Path = DEFAULT_FMU) -> None:
@@ -277,50 +286,60 @@ class FMURunner:
         self.master = None
         self.stats: dict[str, float] = {"steps": 0, "runs": 0}
 
-    def _run(self, p: Parameters, y0: np.ndarray | None, st: Settings, step: float, n_periods: int):
+    def _master(self, p: Parameters, params: dict[str, float]):
+        """The process's Master, set up (first call) or reset for the point's parameters."""
         from cosim.master import Master
+        from cosim.torques import connect_torque
 
-        params = fmu_params(p, y0, st)
         if self.master is None:
             drive, load = sources(p)
-            m = Master(step=step, order="gauss-seidel")
+            m = Master(order="gauss-seidel")
             m.add_fmu("gearbox", str(self.fmu), params=params)
             m.add_source("drive", drive)
             m.add_source("load", load)
-            m.connect("drive.T", "gearbox.Td")
-            m.connect("load.T", "gearbox.Tg")
-            m.record("gearbox", list(dict.fromkeys(POINCARE_VARS + WINDOW_VARS)))
+            connect_torque(m, "drive.T", "gearbox.Td")  # the whole harmonic signals
+            connect_torque(m, "load.T", "gearbox.Tg")
+            m.record("gearbox", list(dict.fromkeys(POINCARE_VARS + WINDOW_VARS + EXTREMES)))
             self.master = m
         else:
-            m = self.master
             d, g = source_params(p)
-            m.reset(params={"gearbox": params, "drive": d, "load": g}, step=step)
-        n_steps = int(round(n_periods * p.T / step))
-        ds = m.run(n_steps * step, progress=False)
-        self.stats["steps"] += n_steps
-        self.stats["runs"] += 1
-        return ds
+            self.master.reset(params={"gearbox": params, "drive": d, "load": g})
+        return self.master
 
     def run_point(
         self, p: Parameters, y0: np.ndarray | None, t_transient: float, st: Settings
     ) -> PointResult:
         t0 = time.perf_counter()
         n_tr, n_tot = periods(p, t_transient, st)
-        n_a = n_tot - st.n_window  # periods of the first run
-        ds_a = self._run(p, y0, st, p.T / st.steps_per_T, n_a)
-        Pa = _columns(ds_a, POINCARE_VARS)[st.steps_per_T :: st.steps_per_T]  # at T, 2T, ..., n_a T
-        y_mid = Pa[-1, :16]
-        ds_b = self._run(p, y_mid, st, p.T / st.samples_per_T, st.n_window)
-        Wb = _columns(ds_b, POINCARE_VARS)
-        Pb = Wb[st.samples_per_T :: st.samples_per_T]
-        P = np.concatenate([Pa[n_tr:], Pb])
-        tP = (n_tr + 1 + np.arange(len(P))) * p.T
-        k0 = n_a * st.samples_per_T
-        t = (k0 + np.arange(st.n_window * st.samples_per_T)) * (p.T / st.samples_per_T)
-        w = {n: ds_b[f"gearbox.{n}"].values[:-1].copy() for n in WINDOW_VARS}
-        y_start = _columns(ds_a, STATE_NAMES)[0]  # read back from the FMU at t = 0
-        Yw = _columns(ds_b, STATE_NAMES)[:-1]
-        return PointResult(p, y_start, P[-1, :16].copy(), tP, P, t, w, Yw, time.perf_counter() - t0)
+        n_a = n_tot - st.n_window  # periods before the window
+        T = p.T
+        schedule = []
+        if n_tr > 0:
+            schedule.append((n_tr * T, n_tr * T))  # the transient: one communication step
+        if n_a > n_tr:
+            schedule.append((n_a * T, T / st.steps_per_T))
+        schedule.append((n_tot * T, T / st.samples_per_T))
+        m = self._master(p, fmu_params(p, y0, st))
+        ds = m.run(n_tot * T, progress=False, schedule=schedule)
+        self.stats["steps"] += ds.sizes["time"] - 1
+        self.stats["runs"] += 1
+        k = ds.time.values / T
+        on_T = np.abs(k - np.round(k)) < 1e-9
+        iP = np.flatnonzero(on_T & (np.round(k) >= n_tr + 1))  # Poincaré instants (n_tr + 1 ... n_tot) T
+        i_w = int(np.flatnonzero(on_T & (np.round(k) == n_a))[0])  # window start n_a T
+        if len(iP) != st.n_poincare:
+            raise RuntimeError(f"expected {st.n_poincare} Poincaré samples, got {len(iP)}")
+        P = _columns(ds, POINCARE_VARS)[iP]
+        tP = (n_tr + 1 + np.arange(len(P))) * T
+        w = {n: ds[f"gearbox.{n}"].values[i_w:-1].copy() for n in WINDOW_VARS}
+        t = ds.time.values[i_w:-1].copy()
+        y_start = _columns(ds, STATE_NAMES)[0]  # read back from the FMU at t = 0
+        Yw = _columns(ds, STATE_NAMES)[i_w:-1]
+        ext = _columns(ds, EXTREMES)[iP[0] + 1 :]  # the steps after the first Poincaré instant
+        return PointResult(
+            p, y_start, P[-1, :16].copy(), tP, P, t, w, Yw, time.perf_counter() - t0,
+            float(ext[:, 0].max()), float(ext[:, 1].min()),
+        )
 
     def close(self) -> None:
         if self.master is not None:
@@ -339,7 +358,9 @@ def classify(r: PointResult, st: Settings) -> dict:
     scaled by b); nT when they repeat with period n <= 32 within ``st.tol`` × the window's
     attractor size; else the 0-1 test K on δ at the sections (>= 100 points) and, with
     ``st.lle_periods`` > 0, the largest Lyapunov exponent of the library's period map from the
-    end state (the LLE decides when they disagree). Impact: δmax, δmin over the window.
+    end state (the LLE decides when they disagree). Impact: δmax, δmin over all periods from
+    the first to the last Poincaré instant (the FMU's extremes outputs), the sample fractions
+    over the window.
     """
     from cosim.analysis import classify_motion, impact_class
     from cosim.analysis.gearbox import gearbox_period_map, observables
@@ -374,6 +395,6 @@ def classify(r: PointResult, st: Settings) -> dict:
         out.update(
             motion="undecided", n=-1, n_clusters=-1, k01=np.nan, d2=np.nan, lle=np.nan, reason=str(exc)
         )
-    imp = impact_class(r.w["delta"], p.b)
+    imp = impact_class(r.w["delta"], p.b, extremes=(r.delta_max, r.delta_min))
     out.update(impact=imp.paper, contact=imp.contact, delta_max=imp.delta_max, delta_min=imp.delta_min)
     return out

@@ -504,7 +504,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("--window", type=int, default=None, help="finely sampled last periods (default 10)")
     p.add_argument(
-        "--steps-per-T", type=int, default=None, help="communication steps per period (default 64)"
+        "--steps-per-T", type=int, default=None,
+        help="communication steps per period outside the window (default 1)",
     )
     p.add_argument("--samples-per-T", type=int, default=None, help="window samples per period (default 320)")
     p.add_argument("--h-max", type=float, default=None, help="FMU integrator step bound [s]")

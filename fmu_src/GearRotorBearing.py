@@ -94,12 +94,13 @@ _PINNED_GLOBALS = []
 class GearRotorBearing(Fmi2Slave):
     author = "gearbox-fmu developers"
     description = ("8-DOF spur gear-rotor-bearing system (SGRBS): backlash, static transmission "
-                   "error, eccentricity, gravity; inputs drive and load torques")
+                   "error, eccentricity, gravity; inputs drive and load torques (held part plus an "
+                   "optional harmonic part each)")
     version = lib.VERSION
     license = "MIT"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=1e-3)
     units = lib.UNITS
-    no_direct_feedthrough = True  # outputs depend on the state only (inputs are held over a step)
+    no_direct_feedthrough = True  # outputs depend on the state only (inputs act over the next step)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -116,7 +117,7 @@ class GearRotorBearing(Fmi2Slave):
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 description=desc)
             self.register_variable(var)
-        for name, (default, desc) in lib.INPUTS.items():
+        for name, (default, _unit, desc) in lib.INPUTS.items():
             setattr(self, name, default)
             self.register_variable(Real(name, causality=Fmi2Causality.input,
                                         variability=Fmi2Variability.continuous, description=desc))
@@ -185,7 +186,7 @@ class GearRotorBearing(Fmi2Slave):
             self.log(self._error or "the model was not initialised", Fmi2Status.error)
             return False
         try:
-            self._session.step(current_time, step_size, self.Td, self.Tg)
+            self._session.step(current_time, step_size, [getattr(self, n) for n in lib.TORQUE_INPUTS])
         except lib.StepError as exc:
             self.log(str(exc), Fmi2Status.error)
             return False
@@ -198,7 +199,8 @@ class GearRotorBearing(Fmi2Slave):
     # ---------------------------------------------------------- FMU state hooks
     def _get_fmu_state(self):
         state = {name: getattr(self, name) for name in lib.PARAMETERS}
-        state.update(Td=self.Td, Tg=self.Tg, _start_time=self._start_time, _error=self._error,
+        state.update({n: getattr(self, n) for n in lib.TORQUE_INPUTS})
+        state.update(_start_time=self._start_time, _error=self._error,
                      _session=None if self._session is None else self._session.get_state())
         return state
 

@@ -19,12 +19,13 @@ evaluations of F; the time-only terms are computed once per stage time.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
-from .model import ALPHA, NSTATE, B, _forcing, _mesh_core, _rhs_core
+from .model import ALPHA, NSTATE, OUTPUT_NAMES, B, _forcing, _mesh_core, _rhs_core, output_vector
 
 # status codes of the kernels
 OK = 0
@@ -47,8 +48,9 @@ def grid_step(Tm: float, h_max: float = H_MAX) -> float:
 # no array view is made per step (a view costs two atomic reference-count updates)
 _K1, _K2, _K3, _K4, _TMP, _YC, _YTRY, _KN, _MY, _MK, _SC, _PQ, _Y0, _OUT = range(14)
 _NW = 14
-_WCOL = 48  # >= len(PACKED) + 6 (the copy of p and tq in row _PQ)
-# row _SC: [memo valid, memo t, memo δ, memo δ̇, sin α, cos α, p/tq copied]
+_WCOL = 48  # >= len(PACKED) + 8 (the copy of p and tq in row _PQ)
+# row _SC: [memo valid, memo t, memo δ, memo δ̇, sin α, cos α, p/tq copied, δ max, δ min,
+# start of the span of the δ extremes]
 
 
 @njit(cache=True)
@@ -58,22 +60,22 @@ def _prepare(p, tq, w):
     Returns sin α, cos α.
     """
     n = len(p)
-    if w.ndim != 2 or w.shape[0] < _NW or w.shape[1] < max(n + 6, NSTATE) or len(tq) != 6:
-        raise ValueError("the work array must come from work() and tq must have 6 entries")
+    if w.ndim != 2 or w.shape[0] < _NW or w.shape[1] < max(n + 8, NSTATE) or len(tq) != 8:
+        raise ValueError("the work array must come from work() and tq must have 8 entries")
     same = w[_SC, 6] == 1.0
     if same:
         for i in range(n):
             if w[_PQ, i] != p[i]:
                 same = False
                 break
-        for i in range(6):
+        for i in range(8):
             if w[_PQ, n + i] != tq[i]:
                 same = False
                 break
     if not same:
         for i in range(n):
             w[_PQ, i] = p[i]
-        for i in range(6):
+        for i in range(8):
             w[_PQ, n + i] = tq[i]
         w[_SC, 0] = 0.0
         w[_SC, 4] = math.sin(p[ALPHA])
@@ -172,6 +174,51 @@ def _memo_store(t1, d1, dd1, w):
 
 
 @njit(cache=True, error_model="numpy")
+def _extrema(d0, dd0, d1, dd1, s, t0, w):
+    """Widen the δ extremes kept in w[_SC, 7:9] by the segment [t0, t0 + s]: its end values and
+    the interior extremum of its cubic Hermite interpolant (error O(s⁴), like the integrator's);
+    the part before w[_SC, 9] (the start of the span the extremes describe) is left out."""
+    u_lo = (w[_SC, 9] - t0) / s
+    if u_lo >= 1.0:
+        return
+    hi = w[_SC, 7]
+    lo = w[_SC, 8]
+    if u_lo <= 0.0:
+        if d0 > hi:
+            hi = d0
+        if d0 < lo:
+            lo = d0
+    if d1 > hi:
+        hi = d1
+    if d1 < lo:
+        lo = d1
+    if dd0 * dd1 < 0.0:  # the slope changes sign: an interior extremum
+        b = s * dd0
+        c = -3.0 * d0 - 2.0 * s * dd0 + 3.0 * d1 - s * dd1
+        d = 2.0 * d0 + s * dd0 - 2.0 * d1 + s * dd1
+        # roots of b + 2c u + 3d u² in (0, 1) (u2 = −1: none)
+        u1 = 0.5
+        u2 = -1.0
+        if abs(3.0 * d) * 1e12 <= abs(c):  # (nearly) quadratic
+            if c != 0.0:
+                u1 = -b / (2.0 * c)
+        else:
+            disc = c * c - 3.0 * d * b
+            r = math.sqrt(disc) if disc > 0.0 else 0.0
+            u1 = (-c + r) / (3.0 * d)
+            u2 = (-c - r) / (3.0 * d)
+        for u in (u1, u2):
+            if u_lo < u < 1.0 and u > 0.0:
+                v = d0 + u * (b + u * (c + u * d))
+                if v > hi:
+                    hi = v
+                if v < lo:
+                    lo = v
+    w[_SC, 7] = hi
+    w[_SC, 8] = lo
+
+
+@njit(cache=True, error_model="numpy")
 def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
     """One RK4 step of size s from (t, y) to t1 = t + s into ``out``, split at the crossings of δ = ±b.
 
@@ -200,6 +247,7 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
     d1, dd1 = _end(t1, p, sa, ca, f, keep, w)
     best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, s)
     n = 0
+    seg = s  # size of the segment that (d0, dd0) starts
     if best >= 0:  # a crossing: split the step there
         for i in range(NSTATE):
             w[_YC, i] = y[i]
@@ -232,7 +280,9 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
             rem -= sub
             ik1 = _K1
             Td, Tg, e, de = _forcing(tc, p, tq)
-            d0, dd0 = _rhs_core(tc, w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1)
+            dc, ddc = _rhs_core(tc, w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1)
+            _extrema(d0, dd0, dc, ddc, sub, tc - sub, w)
+            d0, dd0, seg = dc, ddc, rem
             if rem <= 1e-13 * s:
                 for i in range(NSTATE):
                     out[i] = w[_YC, i]
@@ -240,11 +290,13 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
             f = _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w)
             if n >= _MAX_CROSSINGS:
                 keep = False
+                d1, dd1 = _end(t1, p, sa, ca, f, False, w)
                 break
             d1, dd1 = _end(t1, p, sa, ca, f, keep, w)
             best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, rem)
             if best < 0:
                 break
+    _extrema(d0, dd0, d1, dd1, seg, t1 - seg, w)
     if keep:
         _memo_store(t1, d1, dd1, w)
     for i in range(NSTATE):
@@ -311,6 +363,28 @@ def advance(t_a, y_a, t_b, h, p, tq, y_b, w):
     return t, DIVERGED if _bad(y_b) else OK
 
 
+_O_DELTA, _O_MAX, _O_MIN = (OUTPUT_NAMES.index(n) for n in ("delta", "delta_max", "delta_min"))
+
+
+@njit(cache=True)
+def advance_outputs(t_a, y_a, t_now, t_b, h, p, tq, y_b, w, out):
+    """:func:`advance`, then the outputs at t_b into ``out`` (:func:`~gearbox_fmu.model.output_vector`)
+    with δ max, δ min over [t_now, t_b], starting from δ in ``out`` (the outputs at t_now).
+
+    One compiled call per communication step; ``out`` is left as it was when the step diverges.
+    """
+    d = out[_O_DELTA]
+    w[_SC, 7] = d
+    w[_SC, 8] = d
+    w[_SC, 9] = t_now
+    t_a, status = advance(t_a, y_a, t_b, h, p, tq, y_b, w)
+    if status == OK:
+        output_vector(t_b, y_b, p, out)
+        out[_O_MAX] = w[_SC, 7]
+        out[_O_MIN] = w[_SC, 8]
+    return t_a, status
+
+
 @njit(cache=True)
 def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w):
     """Integrate n_steps grid steps from grid time t0, recording the state at t_eval.
@@ -351,8 +425,23 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w):
 
 
 def work() -> np.ndarray:
-    """Scratch array for the kernels (stages, crossing work, the memo of F at the last grid point)."""
-    return np.zeros((_NW, _WCOL))
+    """Scratch array for the kernels (stages, crossing work, the memo of F at the last grid point,
+    the running extremes of δ)."""
+    w = np.zeros((_NW, _WCOL))
+    reset_extrema(w)
+    return w
+
+
+def reset_extrema(w: np.ndarray, d: float | None = None) -> None:
+    """Start the running δ extremes of ``w`` afresh (at the value ``d``, or empty)."""
+    w[_SC, 7] = -math.inf if d is None else d
+    w[_SC, 8] = math.inf if d is None else d
+    w[_SC, 9] = -math.inf
+
+
+def extrema(w: np.ndarray) -> tuple[float, float]:
+    """(δ max, δ min) over the segments integrated since :func:`reset_extrema`."""
+    return float(w[_SC, 7]), float(w[_SC, 8])
 
 
 @dataclass
@@ -369,27 +458,44 @@ class Stepper:
     y: np.ndarray
     t_a: float = field(init=False)
     y_a: np.ndarray = field(init=False)
-    tq: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    tq: np.ndarray = field(default_factory=lambda: np.zeros(8))
 
     def __post_init__(self) -> None:
         self.t_a = self.t
         self.y_a = np.array(self.y, float)
         self.y = self.y_a.copy()
         self._w = work()
+        self._tq_seen: list[float] = list(self.tq)
 
-    def advance(self, t_end: float, Td: float, Tg: float) -> int:
-        """Integrate from the current time to ``t_end`` holding Td, Tg. Returns a status."""
-        if Td != self.tq[0] or Tg != self.tq[3]:
-            if self.t > self.t_a:  # switch exactly at the current time
-                self.y_a = self.y.copy()
-                self.t_a = self.t
-            self.tq = np.array([Td, 0.0, 0.0, Tg, 0.0, 0.0])
+    def advance(self, t_end: float, tq: Sequence[float], out: np.ndarray | None = None) -> int:
+        """Integrate from the current time to ``t_end`` under the torque law ``tq`` (8 values,
+        see :mod:`gearbox_fmu.model`). Returns a status. With ``out`` (the outputs at the current
+        time, len(OUTPUT_NAMES)), the outputs at ``t_end`` are written there, δ max and δ min over
+        the internal steps that cover the interval included (:func:`advance_outputs`)."""
+        if not isinstance(tq, list):
+            tq = [float(v) for v in tq]
+        if tq != self._tq_seen:  # (a list compare: cheaper than an array one)
+            self._tq_seen = list(tq)
+            law = np.array(tq, float)
+            if not np.array_equal(law, self.tq):
+                if self.t > self.t_a:  # switch exactly at the current time
+                    self.y_a = self.y.copy()
+                    self.t_a = self.t
+                self.tq = law
         y_b = np.empty(NSTATE)
-        t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w)
+        if out is None:
+            t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w)
+        else:
+            t_a, status = advance_outputs(self.t_a, self.y_a, self.t, t_end, self.h, self.p, self.tq, y_b,
+                                          self._w, out)
         self.t_a = t_a
         self.y = y_b
         self.t = t_end
         return status
+
+    def extrema(self) -> tuple[float, float]:
+        """δ max, δ min over the last :meth:`advance` (widened from its start value with ``out``)."""
+        return extrema(self._w)
 
     def get_state(self) -> dict:
         """A copy of everything the stepper carries."""
@@ -401,6 +507,7 @@ class Stepper:
         self.y = np.array(s["y"], float)
         self.y_a = np.array(s["y_a"], float)
         self.tq = np.array(s["tq"], float)
+        self._tq_seen = list(self.tq)
         self.p = np.array(s["p"], float)
 
 
@@ -416,6 +523,8 @@ class Solution:
     h: float
     n_crossings: int
     status: int
+    delta_max: float = math.nan  # δ extremes over [t_transient, t_end] (between grid points too)
+    delta_min: float = math.nan
 
     @property
     def success(self) -> bool:
@@ -474,9 +583,20 @@ def solve(p, t_end: float, *, y0: np.ndarray | None = None, t_eval: np.ndarray |
     if y.shape != (NSTATE,) or not np.all(np.isfinite(y)):
         raise ValueError("y0 must be 16 finite numbers")
     Y = np.full((len(t_all), NSTATE), np.nan)
-    ncross, status = sample(0.0, y, h, n_steps, t_all[order], pack(p),
-                            harmonic_torques(p) if tq is None else np.asarray(tq, float), Y, work())
+    t_sorted = t_all[order]
+    pk, law, w = pack(p), harmonic_torques(p) if tq is None else np.asarray(tq, float), work()
+    # two calls, split at the grid point that starts the transient's end, so that the δ
+    # extremes cover [t_transient, t_end] only (the grid trajectory is the same as one call's)
+    k_tr = min(int(math.floor(t_transient / h + _SNAP)), n_steps)
+    j_tr = int(np.searchsorted(t_sorted, k_tr * h * (1 + 1e-15) + 1e-300, side="right")) if k_tr else 0
+    ncross, status = sample(0.0, y, h, k_tr, t_sorted[:j_tr], pk, law, Y[:j_tr], w) if k_tr else (0, OK)
+    if status == OK:
+        from .model import mesh
+
+        reset_extrema(w, mesh(k_tr * h, y, pk)[0])
+        n2, status = sample(k_tr * h, y, h, n_steps - k_tr, t_sorted[j_tr:], pk, law, Y[j_tr:], w)
+        ncross += n2
     Yall = np.empty_like(Y)
     Yall[order] = Y
     ne = len(t_eval)
-    return Solution(p, t_eval, Yall[:ne], tP, Yall[ne:], h, int(ncross), int(status))
+    return Solution(p, t_eval, Yall[:ne], tP, Yall[ne:], h, int(ncross), int(status), *extrema(w))

@@ -16,7 +16,7 @@ from . import __version__
 from .integrate import H_MAX
 from .model import OUTPUT_DESCRIPTIONS, OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS
 from .parameters import Parameters
-from .session import INIT_EQUILIBRIUM, INIT_GIVEN, Session, StepError
+from .session import INIT_EQUILIBRIUM, INIT_GIVEN, TORQUE_INPUTS, Session, StepError
 
 VERSION = __version__
 
@@ -38,18 +38,24 @@ PARAMETERS["dpsi0"] = (0.0, "rad/s", "extra initial rigid-body speed deviation (
 for _n, _u in zip(STATE_NAMES, STATE_UNITS, strict=True):
     PARAMETERS["x0_" + _n] = (0.0, _u, f"initial value of {_n} (init_mode {INIT_GIVEN})", "real")
 
-#: name -> (start value, description)
-INPUTS: dict[str, tuple[float, str]] = {
-    "Td": (Parameters().Tdm, "drive torque acting on theta_d"),
-    "Tg": (Parameters().Tgm, "load torque acting (with a minus sign) on theta_g"),
-}
+#: name -> (start value, unit, description), in the order of the session's torque law: each
+#: torque is its held part plus amp * sin(omega * t + phase) (t: simulation time), so that a
+#: harmonic source (eq. 7) can pass its whole signal and any communication step is exact
+INPUTS: dict[str, tuple[float, str, str]] = {}
+for _s, _what, _default in (("d", "drive torque acting on theta_d", Parameters().Tdm),
+                            ("g", "load torque acting (with a minus sign) on theta_g", Parameters().Tgm)):
+    INPUTS[f"T{_s}"] = (_default, "N.m", f"{_what}: held part (the whole torque unless T{_s}_amp is set)")
+    INPUTS[f"T{_s}_amp"] = (0.0, "N.m", f"amplitude of the harmonic part of T{_s} (0: none)")
+    INPUTS[f"T{_s}_omega"] = (0.0, "rad/s", f"angular frequency of the harmonic part of T{_s}")
+    INPUTS[f"T{_s}_phase"] = (0.0, "rad", f"phase of the harmonic part of T{_s} at t = 0")
+assert tuple(INPUTS) == TORQUE_INPUTS
 
 #: (name, description, "real" | "int") in output order
 OUTPUTS: list[tuple[str, str, str]] = [(n, d, "int" if n == "contact" else "real")
                                       for n, d in zip(OUTPUT_NAMES, OUTPUT_DESCRIPTIONS, strict=True)]
 
 UNITS: dict[str, str] = {n: v[1] for n, v in PARAMETERS.items()}
-UNITS.update(Td="N.m", Tg="N.m")
+UNITS.update({n: v[1] for n, v in INPUTS.items()})
 UNITS.update({n: u for n, u in zip(OUTPUT_NAMES, OUTPUT_UNITS, strict=True) if n != "contact"})
 for _n in list(UNITS):
     if UNITS[_n] == "1" or PARAMETERS.get(_n, (0, 0, 0, "real"))[3] == "int":
@@ -113,5 +119,5 @@ def state_from_bytes(data: bytes) -> dict:
     return doc["state"]
 
 
-__all__ = ["INPUTS", "OUTPUTS", "PARAMETERS", "UNITS", "VERSION", "StepError", "initial_outputs", "restore",
-           "start", "state_from_bytes", "state_to_bytes"]
+__all__ = ["INPUTS", "OUTPUTS", "PARAMETERS", "TORQUE_INPUTS", "UNITS", "VERSION", "StepError",
+           "initial_outputs", "restore", "start", "state_from_bytes", "state_to_bytes"]

@@ -2,9 +2,10 @@
 
 State ``y = [X, Ẋ]`` with ``X = [θd, x1, y1, θ1, x2, y2, θ2, θg]`` (eq. 8), angles as
 deviations from the nominal rotation (eq. 1). The compiled kernels take the parameters
-packed in a float array (:func:`pack`) and the torque law ``tq`` of eq. (7):
-``Td = tq[0] + tq[1] sin(ω1 t + tq[2])``, ``Tg = tq[3] + tq[4] sin(ω2 t + tq[5])``
-(a torque input held constant over a step is ``tq = [Td, 0, 0, Tg, 0, 0]``).
+packed in a float array (:func:`pack`) and the torque law ``tq`` (8 values), eq. (7) with
+the frequencies explicit: ``Td = tq[0] + tq[1] sin(tq[2] t + tq[3])``,
+``Tg = tq[4] + tq[5] sin(tq[6] t + tq[7])`` (eq. 7 itself has tq[2] = ω1, tq[6] = ω2; a torque
+input held constant over a step is ``tq = [Td, 0, 0, 0, Tg, 0, 0, 0]``).
 """
 
 from __future__ import annotations
@@ -37,13 +38,19 @@ def pack(p: Parameters) -> np.ndarray:
 
 
 def harmonic_torques(p: Parameters) -> np.ndarray:
-    """Torque law of eq. (7) with the parameters' Tdm, Tdr, φd, Tgm, Tgr, φg."""
-    return np.array([p.Tdm, p.Tdr, p.phid, p.Tgm, p.Tgr, p.phig])
+    """Torque law of eq. (7) with the parameters' Tdm, Tdr, φd, Tgm, Tgr, φg (at ω1 and ω2)."""
+    return np.array([p.Tdm, p.Tdr, p.omega1, p.phid, p.Tgm, p.Tgr, p.omega2, p.phig])
 
 
 def constant_torques(Td: float, Tg: float) -> np.ndarray:
     """Torque law of constant Td, Tg (an FMU's held inputs)."""
-    return np.array([Td, 0.0, 0.0, Tg, 0.0, 0.0])
+    return np.array([Td, 0.0, 0.0, 0.0, Tg, 0.0, 0.0, 0.0])
+
+
+def torque_law(Td: float, Td_amp: float, Td_omega: float, Td_phase: float,
+               Tg: float, Tg_amp: float, Tg_omega: float, Tg_phase: float) -> np.ndarray:
+    """Torque law ``tq`` of a held part plus a harmonic part per torque (an FMU's inputs)."""
+    return np.array([Td, Td_amp, Td_omega, Td_phase, Tg, Tg_amp, Tg_omega, Tg_phase], float)
 
 
 @njit(cache=True, inline="always")
@@ -74,18 +81,17 @@ def _error(t, p):
 @njit(cache=True, inline="always", error_model="numpy")
 def _forcing(t, p, tq):
     """Time-only terms at t: Td, Tg of eq. (7), e and ė (a zero amplitude costs no sine)."""
-    w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
-    a1 = w1 * t + tq[2]
-    s1 = 0.0
     Td = tq[0]
+    s1 = 0.0
+    a1 = 0.0
     if tq[1] != 0.0:
+        a1 = tq[2] * t + tq[3]
         s1 = math.sin(a1)
         Td = tq[0] + tq[1] * s1
-    Tg = tq[3]
-    if tq[4] != 0.0:
-        a2 = w2 * t + tq[5]
-        Tg = tq[3] + tq[4] * (s1 if (tq[1] != 0.0 and a2 == a1) else math.sin(a2))
+    Tg = tq[4]
+    if tq[5] != 0.0:
+        a2 = tq[6] * t + tq[7]
+        Tg = tq[4] + tq[5] * (s1 if (tq[1] != 0.0 and a2 == a1) else math.sin(a2))
     e, de = _error(t, p)
     return Td, Tg, e, de
 
@@ -312,8 +318,9 @@ def natural_frequencies(p: Parameters, in_contact: bool = True) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------- outputs
-OUTPUT_NAMES = STATE_NAMES + ("delta", "delta_dot", "Fm", "omega_d", "omega_g", "contact")
-OUTPUT_UNITS = STATE_UNITS + ("m", "m/s", "N", "rad/s", "rad/s", "1")
+OUTPUT_NAMES = STATE_NAMES + ("delta", "delta_dot", "Fm", "omega_d", "omega_g", "contact", "delta_max",
+                              "delta_min")
+OUTPUT_UNITS = STATE_UNITS + ("m", "m/s", "N", "rad/s", "rad/s", "1", "m", "m")
 _DOF_DESCRIPTIONS = ("drive rotation deviation", "driving gear centre, x", "driving gear centre, y",
                      "driving gear rotation deviation", "driven gear centre, x", "driven gear centre, y",
                      "driven gear rotation deviation", "load rotation deviation")
@@ -323,12 +330,15 @@ OUTPUT_DESCRIPTIONS = _DOF_DESCRIPTIONS + tuple("rate of " + d for d in _DOF_DES
     "mesh force (eq. 5)",
     "absolute drive shaft speed omega1 + d(theta_d)/dt",
     "absolute load shaft speed omega2 + d(theta_g)/dt",
-    "contact: 1 drive side (delta > b), 0 inside the backlash, -1 back side (delta < -b)")
+    "contact: 1 drive side (delta > b), 0 inside the backlash, -1 back side (delta < -b)",
+    "largest delta over the last communication step (between internal steps too)",
+    "smallest delta over the last communication step (between internal steps too)")
 
 
 @njit(cache=True)
 def output_vector(t: float, y: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
-    """Fill ``out`` (len(OUTPUT_NAMES)) with the state, δ, δ̇, Fm, ωd, ωg and contact."""
+    """Fill ``out`` (len(OUTPUT_NAMES)) with the state, δ, δ̇, Fm, ωd, ωg, contact and δ as both
+    extremes (a stepper overwrites those with the extremes over its step)."""
     for i in range(NSTATE):
         out[i] = y[i]
     d, dd = mesh(t, y, p)
@@ -338,3 +348,5 @@ def output_vector(t: float, y: np.ndarray, p: np.ndarray, out: np.ndarray) -> No
     out[19] = p[OMEGA1] + y[8]
     out[20] = p[OMEGA1] * p[Z1] / p[Z2] + y[15]
     out[21] = 1.0 if d > p[B] else (-1.0 if d < -p[B] else 0.0)
+    out[22] = d
+    out[23] = d

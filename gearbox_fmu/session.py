@@ -1,12 +1,14 @@
 """A stepping session over the integrator: what a co-simulation wrapper drives.
 
-Knows nothing of FMI: it takes parameter values, an initial-state choice and held torque
-inputs, and reports outputs and errors as plain values and messages.
+Knows nothing of FMI: it takes parameter values, an initial-state choice and torque inputs
+(a held part plus an optional harmonic part each), and reports outputs and errors as plain
+values and messages.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -14,6 +16,9 @@ import numpy as np
 from .integrate import H_MAX, OK, Stepper, grid_step
 from .model import NSTATE, OUTPUT_NAMES, initial_state, output_vector, pack, rigid_mode_speeds
 from .parameters import Parameters
+
+#: the torque inputs, in the order of the torque law (gearbox_fmu.model)
+TORQUE_INPUTS = ("Td", "Td_amp", "Td_omega", "Td_phase", "Tg", "Tg_amp", "Tg_omega", "Tg_phase")
 
 INIT_EQUILIBRIUM = 0  # spec default: static equilibrium, drift-free rigid-body speed (+ dpsi0)
 INIT_GIVEN = 1  # the 16 given start values
@@ -57,26 +62,29 @@ class Session:
     def t(self) -> float:
         return self.stepper.t
 
-    def step(self, t: float, dt: float, Td: float, Tg: float) -> None:
-        """Advance from t to t + dt holding Td, Tg; raise StepError on a bad request.
+    def step(self, t: float, dt: float, tq: Sequence[float]) -> None:
+        """Advance from t to t + dt under the torque law ``tq`` = (Td, Td_amp, Td_omega,
+        Td_phase, Tg, Tg_amp, Tg_omega, Tg_phase): each torque a held part plus a harmonic
+        part amp·sin(omega·t + phase) (eq. 7 form; zero amplitudes: held torques).
 
-        A refused request leaves the session as it was; after a diverged step the session
-        refuses every further step (restore a saved state to go on).
+        Raises StepError on a bad request, which leaves the session as it was; after a
+        diverged step the session refuses every further step (restore a saved state to go on).
         """
         if self.failure is not None:
             raise StepError(f"{self.failure}; no further steps (restore a saved state)")
         if not (dt > 0 and math.isfinite(dt)):
             raise StepError(f"communication step {dt!r} must be > 0 and finite")
-        if not (math.isfinite(Td) and math.isfinite(Tg)):
-            raise StepError(f"non-finite torque input Td={Td!r}, Tg={Tg!r} at t={t!r}")
+        if len(tq) != 8 or not all(math.isfinite(v) for v in tq):
+            bad = ", ".join(f"{n}={v!r}" for n, v in zip(TORQUE_INPUTS, tq, strict=False)
+                            if not math.isfinite(v))
+            raise StepError(f"non-finite torque input {bad or tq!r} at t={t!r}")
         if abs(t - self.stepper.t) > 1e-9 * max(1.0, abs(t)):
             raise StepError(f"step starts at t={t!r} but the model is at t={self.stepper.t!r}")
-        status = self.stepper.advance(t + dt, Td, Tg)
+        status = self.stepper.advance(t + dt, tq, self.outputs)
         if status != OK:  # outputs keep the last good values
             self.failure = (f"integration diverged in [{t!r}, {t + dt!r}] s (state beyond the physical "
-                            f"range; check parameters, inputs Td={Td!r}, Tg={Tg!r} N.m and h_max)")
+                            f"range; check parameters, inputs Td={tq[0]!r}, Tg={tq[4]!r} N.m and h_max)")
             raise StepError(self.failure)
-        output_vector(self.stepper.t, self.stepper.y, self._pk, self.outputs)
 
     def get_state(self) -> dict:
         """Everything needed to rebuild this session exactly (see :meth:`from_state`)."""

@@ -30,7 +30,7 @@ OUTPUT_UNITS = {"theta_d": "rad", "x1": "m", "y1": "m", "theta_1": "rad", "x2": 
                 "theta_2": "rad", "theta_g": "rad", "theta_d_dot": "rad/s", "x1_dot": "m/s", "y1_dot": "m/s",
                 "theta_1_dot": "rad/s", "x2_dot": "m/s", "y2_dot": "m/s", "theta_2_dot": "rad/s",
                 "theta_g_dot": "rad/s", "delta": "m", "delta_dot": "m/s", "Fm": "N", "omega_d": "rad/s",
-                "omega_g": "rad/s"}
+                "omega_g": "rad/s", "delta_max": "m", "delta_min": "m"}
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,9 @@ def test_interface_names_units_and_start_values(md):
     by_name = {v.name: v for v in md.modelVariables}
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     assert [(v.name, v.type, v.unit, float(v.start)) for v in inputs] == [
-        ("Td", "Real", "N.m", 400.0), ("Tg", "Real", "N.m", 400.0)]
+        (f"T{s}{part}", "Real", unit, start) for s in "dg"
+        for part, unit, start in (("", "N.m", 400.0), ("_amp", "N.m", 0.0), ("_omega", "rad/s", 0.0),
+                                  ("_phase", "rad", 0.0))]
     outputs = {v.name: v for v in md.modelVariables if v.causality == "output"}
     assert set(outputs) == set(OUTPUT_UNITS) | {"contact"}
     for name, unit in OUTPUT_UNITS.items():
@@ -217,7 +219,7 @@ _FRESH_PROCESS = textwrap.dedent("""
     t2 = time.perf_counter()
     x1 = host.get(["x1"])[0]
     lib = sys.modules["gearbox_fmu.integrate"]
-    stats = lib.advance.stats
+    stats = lib.advance_outputs.stats
     host.free()
     print(json.dumps({{"instantiate": t1 - t0, "first_step": t2 - t1, "x1": x1, "lib": lib.__file__,
                       "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}}))

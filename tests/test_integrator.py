@@ -113,7 +113,7 @@ def test_stepper_cut_into_chunks_equals_one_solve() -> None:
     st = Stepper(model.pack(p), h, 0.0, y0)
     Y = []
     for t in times:
-        assert st.advance(t, Td, Tg) == 0
+        assert st.advance(t, tq) == 0
         Y.append(st.y.copy())
     ref = solve(p, times[-1], y0=y0, t_eval=times, tq=tq)
     np.testing.assert_allclose(np.array(Y), ref.y, rtol=1e-12, atol=1e-18)

@@ -9,6 +9,7 @@ import pytest
 
 from cosim.master import CosimError, Master, load, save
 from cosim.sources import GeneratorLoad, HarmonicTorque, WindTorque
+from cosim.torques import connect_torque, harmonic_inputs
 
 W1 = 500.0 * 2 * math.pi / 60  # rad/s
 T_FORCING = 2 * math.pi / W1  # s (z1 = z2)
@@ -19,8 +20,8 @@ def harmonic_master(fmu_path, step=1e-4, order="gauss-seidel", inputs="midpoint"
     m.add_fmu("gearbox", fmu_path, params={"omega1": W1, **gb})
     m.add_source("drive", HarmonicTorque(Tm=400.0, Tr=300.0, omega=W1))
     m.add_source("load", HarmonicTorque(Tm=400.0, Tr=300.0, omega=W1))
-    m.connect("drive.T", "gearbox.Td")
-    m.connect("load.T", "gearbox.Tg")
+    connect_torque(m, "drive.T", "gearbox.Td", whole=False)
+    connect_torque(m, "load.T", "gearbox.Tg", whole=False)
     return m
 
 
@@ -29,8 +30,8 @@ def generator_master(fmu_path, step, order, inputs="hold", Tdm=450.0, k=300.0) -
     m.add_fmu("gearbox", fmu_path, params={"omega1": W1, "Tdm": Tdm, "Tdr": 0.0, "Tgr": 0.0})
     m.add_source("drive", HarmonicTorque(Tm=Tdm, Tr=0.0, omega=W1))
     m.add_source("gen", GeneratorLoad(law=2, Tgm=400.0, k=k, omega_sync=W1, omega2=W1))
-    m.connect("drive.T", "gearbox.Td")
-    m.connect("gen.Tg", "gearbox.Tg")
+    connect_torque(m, "drive.T", "gearbox.Td", whole=False)
+    connect_torque(m, "gen.Tg", "gearbox.Tg", whole=False)
     m.connect("gearbox.omega_g", "gen.omega_g")
     return m
 
@@ -44,6 +45,8 @@ def test_errors_before_the_run(fmu_path):
     with pytest.raises(ValueError, match="order"):
         Master(order="newton")
     with harmonic_master(fmu_path) as m:
+        with pytest.raises(KeyError, match="nope"):
+            connect_torque(m, "nope.T", "gearbox.Td", whole=False)
         with pytest.raises(KeyError, match="nope"):
             m.connect("nope.T", "gearbox.Td")
         with pytest.raises(KeyError, match="Tq"):
@@ -70,19 +73,24 @@ def test_unconnected_input_is_an_error_unless_declared(fmu_path):
     with Master(step=1e-4) as m:
         m.add_fmu("gearbox", fmu_path, params={"omega1": W1, "Tdr": 0.0, "Tgr": 0.0})
         m.add_source("drive", HarmonicTorque(Tm=400.0, Tr=0.0, omega=W1))
-        m.connect("drive.T", "gearbox.Td")
+        connect_torque(m, "drive.T", "gearbox.Td", whole=False)
         with pytest.raises(ValueError, match="'gearbox.Tg' is not connected"):
             m.run(0.01)
         m.set_input("gearbox.Tg", 400.0)
         with pytest.raises(ValueError, match="already"):
             m.leave_unconnected("gearbox.Tg")
+        with pytest.raises(ValueError, match="'gearbox.Tg_amp' is not connected"):
+            m.run(0.01)
+        for ref in harmonic_inputs("gearbox.Tg"):
+            m.leave_unconnected(ref)
         ds = m.run(0.01)
         assert np.all(ds["gearbox.Fm"].values > 0)
     with Master(step=1e-4) as m:  # declared free: keeps its start value
         m.add_fmu("gearbox", fmu_path, params={"omega1": W1})
         m.add_source("drive", HarmonicTorque(Tm=400.0, Tr=0.0, omega=W1))
-        m.connect("drive.T", "gearbox.Td")
-        m.leave_unconnected("gearbox.Tg")
+        connect_torque(m, "drive.T", "gearbox.Td", whole=False)
+        for ref in ["gearbox.Tg", *harmonic_inputs("gearbox.Tg")]:
+            m.leave_unconnected(ref)
         assert m.run(0.005).sizes["time"] == 51
 
 
@@ -90,8 +98,10 @@ def test_fmu_failure_names_component_time_and_message(fmu_path):
     with Master(step=1e-4) as m:
         m.add_fmu("gearbox", fmu_path, params={"omega1": W1, "Tdr": 0.0, "Tgr": 0.0})
         m.add_source("drive", HarmonicTorque(Tm=4e9, Tr=0.0, omega=W1))  # absurd torque: diverges
-        m.connect("drive.T", "gearbox.Td")
+        connect_torque(m, "drive.T", "gearbox.Td", whole=False)
         m.set_input("gearbox.Tg", 400.0)
+        for ref in harmonic_inputs("gearbox.Tg"):
+            m.leave_unconnected(ref)
         with pytest.raises(CosimError) as err:
             m.run(0.05)
     e = err.value
@@ -107,7 +117,8 @@ def test_dataset_names_units_attrs_and_netcdf_roundtrip(fmu_path, tmp_path):
         m.record("gearbox", ["delta", "Fm", "contact"])
         m.record("drive")
         ds = m.run(0.01)
-    assert set(ds.data_vars) == {"gearbox.delta", "gearbox.Fm", "gearbox.contact", "drive.T"}
+    assert set(ds.data_vars) == {"gearbox.delta", "gearbox.Fm", "gearbox.contact"} | {
+        f"drive.{n}" for n in ("T", "T_mean", "T_amp", "T_omega", "T_phase")}
     assert ds.sizes["time"] == 101 and ds["time"].values[-1] == pytest.approx(0.01)
     assert ds["gearbox.delta"].attrs["units"] == "m"
     assert ds["gearbox.Fm"].attrs["units"] == "N" and "mesh force" in ds["gearbox.Fm"].attrs["description"]
@@ -136,8 +147,8 @@ def test_rerun_and_reset(fmu_path):
         f.add_fmu("gearbox", fmu_path, params={"omega1": 60.0})
         f.add_source("drive", HarmonicTorque(Tm=400.0, Tr=300.0, omega=60.0))
         f.add_source("load", HarmonicTorque(Tm=400.0, Tr=300.0, omega=60.0))
-        f.connect("drive.T", "gearbox.Td")
-        f.connect("load.T", "gearbox.Tg")
+        connect_torque(f, "drive.T", "gearbox.Td", whole=False)
+        connect_torque(f, "load.T", "gearbox.Tg", whole=False)
         f.record("gearbox", ["delta"])
         d = f.run(0.02)["gearbox.delta"].values
     assert not np.allclose(a, c)
@@ -176,9 +187,9 @@ def test_same_seed_same_run_other_seed_other_run(fmu_path):
             m.add_fmu("gearbox", fmu_path, params={"omega1": W1, "Tdr": 0.0, "Tgr": 0.0})
             m.add_source("wind", WindTorque(seed=seed, omega1=W1, duration=20.0))
             m.add_source("gen", GeneratorLoad(law=2, omega2=W1, omega_sync=W1))
-            m.connect("wind.T", "gearbox.Td")
+            connect_torque(m, "wind.T", "gearbox.Td", whole=False)
             m.leave_unconnected("wind.omega_d")
-            m.connect("gen.Tg", "gearbox.Tg")
+            connect_torque(m, "gen.Tg", "gearbox.Tg", whole=False)
             m.connect("gearbox.omega_g", "gen.omega_g")
             m.record("gearbox", ["omega_g"])
             m.record("wind", ["T"])

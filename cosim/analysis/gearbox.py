@@ -153,7 +153,7 @@ def analyse_gearbox(p: Parameters, t_transient: float = 3.0, n_periods: int = 30
     """Run the library model (eq. 7 torques, spec initial state) for ``t_transient`` + n_periods·T
     and classify motion (Poincaré observables, LLE over ``lle_periods`` from the first section
     after the transient, the first ``n_align`` not counted; 0-1 test on δ/b at the sections) and
-    impact (δ over the window).
+    impact (δ over the window, extremes between the samples too).
     ``lle_periods=0`` skips the exponent (then K decides)."""
     if n_periods < 100:
         raise ValueError("n_periods must be ≥ 100 (0-1 test and period detection)")
@@ -171,5 +171,5 @@ def analyse_gearbox(p: Parameters, t_transient: float = 3.0, n_periods: int = 30
     motion = classify_motion(PO, size=size, tol=tol, n_max=n_max, lle=None if lyap is None else lyap.lle,
                              lle_per_period=None if lyap is None else lyap.lle_per_period,
                              observable=PO[:, 0])
-    imp = impact_class(sol.mesh()[0], p.b)
+    imp = impact_class(sol.mesh()[0], p.b, extremes=(sol.delta_max, sol.delta_min))
     return GearboxPoint(p, motion, imp, lyap, sol, PO)

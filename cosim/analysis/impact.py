@@ -33,14 +33,24 @@ class Impact:
     back_side: float  # fraction of samples with δ < −b
 
 
-def impact_class(delta: np.ndarray, b: float) -> Impact:
-    """Paper's I/II/III and the contact reading from samples of δ [m] and half backlash b [m]."""
+def impact_class(delta: np.ndarray, b: float, extremes: tuple[float, float] | None = None) -> Impact:
+    """Paper's I/II/III and the contact reading from samples of δ [m] and half backlash b [m].
+
+    ``extremes`` (δmax, δmin) [m], when known over a longer span or between the samples (the
+    gearbox FMU's ``delta_max``/``delta_min`` outputs), widen the samples' extremes; the
+    fractions ``separated`` and ``back_side`` stay those of the samples.
+    """
     d = np.asarray(delta, float).ravel()
     if d.size == 0 or not np.all(np.isfinite(d)):
         raise ValueError("delta must be a non-empty finite series [m]")
     if not b >= 0:
         raise ValueError(f"b={b!r} must be a half backlash ≥ 0 [m]")
     dmax, dmin = float(d.max()), float(d.min())
+    if extremes is not None:
+        hi, lo = (float(v) for v in extremes)
+        if not (np.isfinite(hi) and np.isfinite(lo) and hi >= lo):
+            raise ValueError(f"extremes={extremes!r} must be finite (δmax, δmin) with δmax >= δmin [m]")
+        dmax, dmin = max(dmax, hi), min(dmin, lo)
     up, down = dmax > b, dmin < -b
     paper = "III" if (up and down) else ("II" if (up or down) else "I")
     if down:
