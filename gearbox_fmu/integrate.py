@@ -25,7 +25,20 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .model import ALPHA, NSTATE, OUTPUT_NAMES, B, _forcing, _mesh_core, _rhs_core, output_vector
+from .model import (
+    ALPHA,
+    NSTATE,
+    OMEGA1,
+    OUTPUT_NAMES,
+    Z1,
+    Z2,
+    B,
+    _forcing,
+    _mesh_core,
+    _mesh_sc,
+    _rhs_sc,
+    output_vector,
+)
 
 # status codes of the kernels
 OK = 0
@@ -35,6 +48,10 @@ H_MAX = 2.0e-5  # default largest internal step [s] (ω_max h ≈ 0.13 for the 6
 Y_BOUND = 1.0e3  # |state| beyond this is taken as divergence (m, rad, m/s, rad/s)
 _SNAP = 1e-9  # fraction of h within which a time counts as a grid point
 _MAX_CROSSINGS = 8  # per step
+# a crossing is located when |δ ∓ b| <= _TOL_G (b + 1 µm): with δ̇ >= 1e-3 m/s that puts it
+# within ~4e-8 s... in practice δ̇ ~ 0.05 m/s: ~1e-9 s, where the RK4 error of straddling the
+# kink, ~(ω ε)³ with ω ~ 6.6e3 rad/s, is below 1e-15 (measured: order 4 kept, tests/test_integrator)
+_TOL_G = 1e-6
 
 
 def grid_step(Tm: float, h_max: float = H_MAX) -> float:
@@ -84,24 +101,58 @@ def _prepare(p, tq, w):
     return w[_SC, 4], w[_SC, 5]
 
 
-@njit(cache=True, error_model="numpy")
-def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w):
-    """Classical RK4 of size s from (t, w[iy]) into w[iout], given w[ik1] = F(t, w[iy]).
+@njit(cache=True, inline="always", error_model="numpy")
+def _trig(t, w, iy, p):
+    """sin, cos of φ1 = ω1 t + θ1 and φ2 = ω2 t + θ2 at the state w[iy] (libm)."""
+    w1 = p[OMEGA1]
+    w2 = w1 * p[Z1] / p[Z2]
+    ph1 = w1 * t + w[iy, 3]
+    ph2 = w2 * t + w[iy, 6]
+    return math.sin(ph1), math.cos(ph1), math.sin(ph2), math.cos(ph2)
 
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _turn(S, C, d):
+    """sin(φ + d), cos(φ + d) from S = sin φ, C = cos φ: Taylor polynomials of sin d and cos d
+    (to d⁹ and d¹⁰: below 1e-19 for |d| < 0.1, the stage increments ω h ≲ 0.05), libm beyond."""
+    if abs(d) < 0.1:
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+    else:
+        sd, cd = math.sin(d), math.cos(d)
+    return S * cd + C * sd, C * cd - S * sd
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2):
+    """Classical RK4 of size s from (t, w[iy]) into w[iout], given w[ik1] = F(t, w[iy]) and
+    S1, C1, S2, C2 = sin, cos of φ1, φ2 at (t, w[iy]).
+
+    The stages' sin, cos of φ1, φ2 are those turned by the stage's angle increment
+    (c s (ω + θ̇) of the stage's slope): one libm call per angle and step instead of four.
     t1 = t + s is the end time. Returns the time terms (Td, Tg, e, ė) at t1.
     """
+    w1 = p[OMEGA1]
+    w2 = w1 * p[Z1] / p[Z2]
     th = t + 0.5 * s
     Td, Tg, e, de = _forcing(th, p, tq)
     for i in range(NSTATE):
         w[_TMP, i] = w[iy, i] + 0.5 * s * w[ik1, i]
-    _rhs_core(th, w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K2)
+    s1, c1 = _turn(S1, C1, 0.5 * s * (w1 + w[ik1, 3]))
+    s2, c2 = _turn(S2, C2, 0.5 * s * (w2 + w[ik1, 6]))
+    _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K2, s1, c1, s2, c2)
     for i in range(NSTATE):
         w[_TMP, i] = w[iy, i] + 0.5 * s * w[_K2, i]
-    _rhs_core(th, w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K3)
+    s1, c1 = _turn(S1, C1, 0.5 * s * (w1 + w[_K2, 3]))
+    s2, c2 = _turn(S2, C2, 0.5 * s * (w2 + w[_K2, 6]))
+    _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K3, s1, c1, s2, c2)
     Td, Tg, e, de = _forcing(t1, p, tq)
     for i in range(NSTATE):
         w[_TMP, i] = w[iy, i] + s * w[_K3, i]
-    _rhs_core(t1, w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K4)
+    s1, c1 = _turn(S1, C1, s * (w1 + w[_K3, 3]))
+    s2, c2 = _turn(S2, C2, s * (w2 + w[_K3, 6]))
+    _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K4, s1, c1, s2, c2)
     for i in range(NSTATE):
         w[iout, i] = w[iy, i] + s / 6.0 * (w[ik1, i] + 2.0 * w[_K2, i] + 2.0 * w[_K3, i] + w[_K4, i])
     return Td, Tg, e, de
@@ -119,21 +170,30 @@ def _side(g, dg, tol):
 
 @njit(cache=True, error_model="numpy")
 def _hermite_root(g0, dg0, g1, dg1, s):
-    """Root in (0, s) of the cubic Hermite interpolant (g0 and g1 of opposite signs)."""
+    """Root in (0, s) of the cubic Hermite interpolant (g0 and g1 of opposite signs): Newton
+    steps kept inside a shrinking bracket (bisection when a step leaves it)."""
+    a = g0
+    b = s * dg0
+    c = -3.0 * g0 - 2.0 * s * dg0 + 3.0 * g1 - s * dg1
+    d = 2.0 * g0 + s * dg0 - 2.0 * g1 + s * dg1
     lo, hi = 0.0, 1.0
-    glo = g0
-    for _ in range(60):
-        u = 0.5 * (lo + hi)
-        h00 = 2 * u**3 - 3 * u**2 + 1
-        h10 = u**3 - 2 * u**2 + u
-        h01 = -2 * u**3 + 3 * u**2
-        h11 = u**3 - u**2
-        gu = h00 * g0 + h10 * s * dg0 + h01 * g1 + h11 * s * dg1
-        if (gu > 0) == (glo > 0):
-            lo, glo = u, gu
+    pos_lo = g0 > 0
+    u = g0 / (g0 - g1)  # secant start
+    for _ in range(40):
+        gu = a + u * (b + u * (c + u * d))
+        if (gu > 0) == pos_lo:
+            lo = u
         else:
             hi = u
-    return 0.5 * (lo + hi) * s
+        du = b + u * (2.0 * c + 3.0 * u * d)
+        un = u - gu / du if du != 0.0 else 0.5 * (lo + hi)
+        if not (lo < un < hi):
+            un = 0.5 * (lo + hi)
+        if abs(un - u) <= 1e-15 or hi - lo <= 1e-15:
+            u = un
+            break
+        u = un
+    return u * s
 
 
 @njit(cache=True, error_model="numpy")
@@ -154,16 +214,21 @@ def _first_crossing(d0, dd0, d1, dd1, b, tol, s):
 
 @njit(cache=True, error_model="numpy")
 def _end(t1, p, sa, ca, f, keep, w):
-    """δ, δ̇ at the step end w[_OUT] from its time terms f; with ``keep`` also F there into w[_KN]."""
+    """δ, δ̇ at the step end w[_OUT] from its time terms f; with ``keep`` also F there into w[_KN]
+    and sin, cos of φ1, φ2 there into w[_SC, 10:14] (the next step's start)."""
+    s1, c1, s2, c2 = _trig(t1, w, _OUT, p)
     if keep:
-        return _rhs_core(t1, w, _OUT, p, sa, ca, f[0], f[1], f[2], f[3], w, _KN)
-    d, dd, _, _, _, _ = _mesh_core(t1, w, _OUT, p, sa, ca, f[2], f[3])
-    return d, dd
+        w[_SC, 10] = s1
+        w[_SC, 11] = c1
+        w[_SC, 12] = s2
+        w[_SC, 13] = c2
+        return _rhs_sc(w, _OUT, p, sa, ca, f[0], f[1], f[2], f[3], w, _KN, s1, c1, s2, c2)
+    return _mesh_sc(w, _OUT, p, sa, ca, f[2], f[3], s1, c1, s2, c2)
 
 
 @njit(cache=True, error_model="numpy")
 def _memo_store(t1, d1, dd1, w):
-    """Remember F(t1, w[_OUT]) = w[_KN] and δ, δ̇ there."""
+    """Remember F(t1, w[_OUT]) = w[_KN] and δ, δ̇ there (its sin, cos are in w[_SC, 10:14])."""
     for i in range(NSTATE):
         w[_MY, i] = w[_OUT, i]
         w[_MK, i] = w[_KN, i]
@@ -227,7 +292,7 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
     point's F is stored there for the next step. Returns the number of crossings located.
     """
     b = p[B]
-    tol = 1e-12 * (b + 1e-6)
+    tol = _TOL_G * (b + 1e-6)
     for i in range(NSTATE):
         w[_Y0, i] = y[i]
     hit = w[_SC, 0] == 1.0 and w[_SC, 1] == t
@@ -239,11 +304,13 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
     if hit:
         ik1 = _MK
         d0, dd0 = w[_SC, 2], w[_SC, 3]
+        S1, C1, S2, C2 = w[_SC, 10], w[_SC, 11], w[_SC, 12], w[_SC, 13]
     else:
         ik1 = _K1
         Td, Tg, e, de = _forcing(t, p, tq)
-        d0, dd0 = _rhs_core(t, w, _Y0, p, sa, ca, Td, Tg, e, de, w, _K1)
-    f = _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w)
+        S1, C1, S2, C2 = _trig(t, w, _Y0, p)
+        d0, dd0 = _rhs_sc(w, _Y0, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
+    f = _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2)
     d1, dd1 = _end(t1, p, sa, ca, f, keep, w)
     best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, s)
     n = 0
@@ -257,7 +324,7 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
             # Newton on the RK4 sub-step size (w[ik1] = F(tc, w[_YC]))
             sub = best
             for _ in range(6):
-                f = _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w)
+                f = _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2)
                 dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, f[2], f[3])
                 g = dg - best_c
                 if abs(g) <= tol or ddg == 0.0:
@@ -270,7 +337,7 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
                     nsub = 0.5 * (sub + rem)
                 if abs(nsub - sub) <= 1e-14 * s:
                     sub = nsub
-                    _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w)
+                    _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2)
                     break
                 sub = nsub
             n += 1
@@ -280,14 +347,15 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
             rem -= sub
             ik1 = _K1
             Td, Tg, e, de = _forcing(tc, p, tq)
-            dc, ddc = _rhs_core(tc, w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1)
+            S1, C1, S2, C2 = _trig(tc, w, _YC, p)
+            dc, ddc = _rhs_sc(w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
             _extrema(d0, dd0, dc, ddc, sub, tc - sub, w)
             d0, dd0, seg = dc, ddc, rem
             if rem <= 1e-13 * s:
                 for i in range(NSTATE):
                     out[i] = w[_YC, i]
                 return n
-            f = _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w)
+            f = _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2)
             if n >= _MAX_CROSSINGS:
                 keep = False
                 d1, dd1 = _end(t1, p, sa, ca, f, False, w)

@@ -103,10 +103,19 @@ def _mesh_core(t, Y, iy, p, sa, ca, e, de):
     w2 = w1 * p[Z1] / p[Z2]
     ph1 = w1 * t + Y[iy, 3]
     ph2 = w2 * t + Y[iy, 6]
-    dph1 = w1 + Y[iy, 11]
-    dph2 = w2 + Y[iy, 14]
     s1, c1 = math.sin(ph1), math.cos(ph1)
     s2, c2 = math.sin(ph2), math.cos(ph2)
+    delta, ddelta = _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2)
+    return delta, ddelta, s1, c1, s2, c2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2):
+    """δ, δ̇ (eq. 4) at the state Y[iy] given sin, cos of φ1 = ω1 t + θ1 and φ2 = ω2 t + θ2."""
+    w1 = p[OMEGA1]
+    w2 = w1 * p[Z1] / p[Z2]
+    dph1 = w1 + Y[iy, 11]
+    dph2 = w2 + Y[iy, 14]
     r1, r2 = p[RHO1], p[RHO2]
     delta = (p[RB1] * Y[iy, 3] - p[RB2] * Y[iy, 6]
              + (Y[iy, 1] - Y[iy, 4] + r1 * c1 - r2 * c2) * sa
@@ -114,7 +123,7 @@ def _mesh_core(t, Y, iy, p, sa, ca, e, de):
     ddelta = (p[RB1] * Y[iy, 11] - p[RB2] * Y[iy, 14]
               + (Y[iy, 9] - Y[iy, 12] - r1 * s1 * dph1 + r2 * s2 * dph2) * sa
               + (Y[iy, 10] - Y[iy, 13] - r1 * c1 * dph1 - r2 * c2 * dph2) * ca - de)
-    return delta, ddelta, s1, c1, s2, c2
+    return delta, ddelta
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -122,7 +131,17 @@ def _rhs_core(t, Y, iy, p, sa, ca, Td, Tg, e, de, D, rd):
     """ẏ into D[rd] at the state Y[iy] given the time terms; returns δ, δ̇ (see :func:`rhs`)."""
     w1 = p[OMEGA1]
     w2 = w1 * p[Z1] / p[Z2]
-    d, dd, s1, c1, s2, c2 = _mesh_core(t, Y, iy, p, sa, ca, e, de)
+    s1, c1 = math.sin(w1 * t + Y[iy, 3]), math.cos(w1 * t + Y[iy, 3])
+    s2, c2 = math.sin(w2 * t + Y[iy, 6]), math.cos(w2 * t + Y[iy, 6])
+    return _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
+    """:func:`_rhs_core` given sin, cos of φ1 and φ2 (the integrator rotates them between stages)."""
+    w1 = p[OMEGA1]
+    w2 = w1 * p[Z1] / p[Z2]
+    d, dd = _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2)
     Fm = p[CM] * dd + p[KM] * backlash(d, p[B])
 
     # drive and load inertias
