@@ -30,9 +30,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunks", type=int, default=None, help="chunks (default = workers)")
     ap.add_argument("--steps-per-T", type=int, default=1, help="communication steps per forcing period")
-    ap.add_argument("--samples-per-T", type=int, default=320, help="window sampling per period")
+    ap.add_argument("--samples-per-T", type=int, default=160, help="window sampling per period (to 4 f_m)")
     ap.add_argument(
-        "--n-window", type=int, default=10, help="finely sampled periods at the end of each point"
+        "--n-window", type=int, default=6, help="finely sampled periods at the end of each point (f_r/6 bins)"
     )
     ap.add_argument("--h-max", type=float, default=2e-5, help="internal step bound [s]")
     ap.add_argument("--transient", type=float, default=3.0, help="transient of every point [s] (>= 3)")

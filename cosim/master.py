@@ -29,7 +29,9 @@ its start value); anything else raises before the run starts (ValueError/KeyErro
 Speed: value references, buffers and the connection plan are resolved once per run; all values
 live in one flat array that FMUs read and write in place through ctypes (the bare fmpy
 functions, statuses checked here); sources without connected inputs are evaluated vectorised on
-the whole time grid before the loop. ``Master.last_loop_stats`` reports per-step times: the
+the whole time grid before the loop (an FMU whose inputs all come from constant tabled outputs,
+such as a harmonic source's signal parts, gets them once, at the first step).
+``Master.last_loop_stats`` reports per-step times: the
 FMUs' fmi2DoStep, their fmi2Get/SetReal, and the master's own remainder (≈ 5 µs/step with
 tabled sources, measured by the benchmark).
 """
@@ -812,6 +814,24 @@ class _Loop:
         s["tab_y"] = table(ok, tk)
         s["tab_m"] = table(om, tm) if om is not None else np.empty((tm.size, 0))
 
+    def _static_inputs(self, s: dict, TY: np.ndarray | None, TM: np.ndarray | None) -> bool:
+        """True when every input of ``s`` comes from a tabled source output that is the same at
+        every communication point and midpoint of the run (FMI inputs keep their values)."""
+        if not s["ins"]:
+            return False
+        for _uj, yi, _wa, _wb in s["plan"]:
+            if TY is not None and self.ty.start <= yi < self.ty.stop:
+                col = TY[:, yi - self.ty.start]
+                other = TM[:, yi - self.ty.start] if TM is not None and TM.shape[1] == TY.shape[1] else col
+            elif TM is not None and self.tm.start <= yi < self.tm.stop:
+                col = TM[:, yi - self.tm.start]
+                other = TY[:, yi - self.tm.start] if TY is not None and TY.shape[1] == TM.shape[1] else col
+            else:
+                return False
+            if not (np.all(col == col[0]) and np.all(other == col[0])):
+                return False
+        return True
+
     def _gather(self, plan: list) -> None:
         Z, P = self.Z, self.P
         for uj, yi, a, b in plan:
@@ -865,6 +885,8 @@ class _Loop:
         ty, tm = self.ty, self.tm
         steppers = [s for s in seq if not s["tabled"]]
         plans = [s["plan"] for s in steppers]
+        for s in steppers:  # inputs fed only by constant tabled outputs: set once, at the first step
+            s["static_in"] = s["fmu"] and not zero_first and self._static_inputs(s, TY, TM)
         bar = None
         if progress:  # asked for: from the start
             from tqdm.auto import tqdm
@@ -902,7 +924,7 @@ class _Loop:
                     raw, inst = s["raw"], s["inst"]
                     ni = len(s["ins"])
                     a = perf()
-                    if ni:
+                    if ni and not (k and s["static_in"]):
                         st = raw["fmi2SetReal"](inst, s["ivr"], ni, s["iptr"])
                         if st > 1:
                             c._check(st, "fmi2SetReal", t)

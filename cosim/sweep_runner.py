@@ -44,6 +44,7 @@ from .studies import (
     classify,
     continue_state,
     make_runner,
+    periods,
     point_params,
 )
 
@@ -66,15 +67,42 @@ class Task:
     fmu: str
 
 
-def chunks(values: np.ndarray, n_chunks: int, branch: str) -> list[np.ndarray]:
-    """The visiting order of a branch, split into ``n_chunks`` contiguous pieces."""
+def chunks(values: np.ndarray, n_chunks: int, branch: str, cost=None) -> list[np.ndarray]:
+    """The visiting order of a branch, split into ``n_chunks`` contiguous pieces.
+
+    ``cost(value) -> float`` (optional): the pieces then carry about equal total cost instead of
+    equal numbers of values (a sweep's wall time is its slowest chunk's).
+    """
     v = np.sort(np.asarray(values, float))
     if branch == "down":
         v = v[::-1]
     elif branch != "up":
         raise ValueError(f"branch={branch!r} must be 'up' or 'down'")
     n = max(1, min(int(n_chunks), len(v)))
-    return [c for c in np.array_split(v, n) if len(c)]
+    if cost is None or n == 1:
+        return [c for c in np.array_split(v, n) if len(c)]
+    w = np.array([float(cost(x)) for x in v])
+    if not (np.all(np.isfinite(w)) and np.all(w >= 0) and w.sum() > 0):
+        raise ValueError("cost must give finite non-negative numbers, not all 0")
+    cum = np.cumsum(w)
+    target = cum[-1] * np.arange(1, n) / n
+    i = np.searchsorted(cum, target, side="left")  # first prefix reaching the target: i + 1 values
+    below = np.where(i > 0, cum[np.maximum(i - 1, 0)], 0.0)  # the prefix of i values
+    cuts = np.where(target - below < cum[i] - target, i, i + 1)  # the nearer of the two
+    cuts = np.clip(np.maximum.accumulate(np.maximum(cuts, np.arange(1, n))), 1, len(v) - 1)
+    cuts = np.minimum(cuts, len(v) - n + np.arange(1, n))  # leave a value for every later piece
+    return [c for c in np.split(v, cuts) if len(c)]
+
+
+def point_cost(base: Parameters, control: str, st: Settings):
+    """Cost model of a sweep point for :func:`chunks`: its internal integration steps."""
+    from gearbox_fmu.integrate import grid_step
+
+    def cost(value: float) -> float:
+        p = point_params(base, control, value)
+        return periods(p, st.t_transient_cont, st)[1] * p.T / grid_step(p.Tm, st.h_max)
+
+    return cost
 
 
 def reduce_point(r: PointResult, st: Settings) -> dict:
@@ -212,7 +240,8 @@ def sweep(
 ) -> xr.Dataset:
     """Up/down continuation sweep of ``control`` ('omega1', 'er' or 'Tdr', SI values).
 
-    Every branch is split into ``n_chunks`` chunks; chunks run on ``workers`` processes
+    Every branch is split into ``n_chunks`` contiguous chunks of about equal cost (integration
+    steps, :func:`point_cost`); chunks run on ``workers`` processes
     ('spawn', or an existing :class:`Workers` pool), or here when ``workers <= 1``.
     """
     if control not in CONTROLS:
@@ -227,7 +256,7 @@ def sweep(
     tasks = [
         Task(control, tuple(float(x) for x in c), b, k, base.as_dict(), st.as_dict(), str(fmu))
         for b in branches
-        for k, c in enumerate(chunks(values, n_chunks, b))
+        for k, c in enumerate(chunks(values, n_chunks, b, point_cost(base, control, st)))
     ]
     sizes = [len(t.values) for t in tasks]
     t0 = time.perf_counter()

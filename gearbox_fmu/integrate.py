@@ -29,9 +29,8 @@ from .model import (
     ALPHA,
     NSTATE,
     OMEGA1,
+    OMEGA2,
     OUTPUT_NAMES,
-    Z1,
-    Z2,
     B,
     _forcing,
     _mesh_core,
@@ -65,7 +64,7 @@ def grid_step(Tm: float, h_max: float = H_MAX) -> float:
 # no array view is made per step (a view costs two atomic reference-count updates)
 _K1, _K2, _K3, _K4, _TMP, _YC, _YTRY, _KN, _MY, _MK, _SC, _PQ, _Y0, _OUT = range(14)
 _NW = 14
-_WCOL = 48  # >= len(PACKED) + 8 (the copy of p and tq in row _PQ)
+_WCOL = 48  # >= len(pack(p)) + 8 (the copy of p and tq in row _PQ)
 # row _SC: [memo valid, memo t, memo δ, memo δ̇, sin α, cos α, p/tq copied, δ max, δ min,
 # start of the span of the δ extremes]
 
@@ -105,7 +104,7 @@ def _prepare(p, tq, w):
 def _trig(t, w, iy, p):
     """sin, cos of φ1 = ω1 t + θ1 and φ2 = ω2 t + θ2 at the state w[iy] (libm)."""
     w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
+    w2 = p[OMEGA2]
     ph1 = w1 * t + w[iy, 3]
     ph2 = w2 * t + w[iy, 6]
     return math.sin(ph1), math.cos(ph1), math.sin(ph2), math.cos(ph2)
@@ -134,7 +133,7 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2):
     t1 = t + s is the end time. Returns the time terms (Td, Tg, e, ė) at t1.
     """
     w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
+    w2 = p[OMEGA2]
     th = t + 0.5 * s
     Td, Tg, e, de = _forcing(th, p, tq)
     for i in range(NSTATE):

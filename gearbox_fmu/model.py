@@ -30,11 +30,17 @@ PACKED = ("z1", "z2", "rb1", "rb2", "m1", "m2", "J1", "J2", "Jd", "Jg", "alpha",
           "cy1", "cx2", "cy2", "em", "er", "phim", "b", "omega1", "g")
 (Z1, Z2, RB1, RB2, M1, M2, J1, J2, JD, JG, ALPHA, KM, CM, RHO1, RHO2, KT1, KT2, CT1, CT2,
  KX1, KY1, KX2, KY2, CX1, CY1, CX2, CY2, EM, ER, PHIM, B, OMEGA1, G) = range(len(PACKED))
+# derived entries after them (computed once by pack: the kernels multiply instead of divide)
+DERIVED = ("omega2", "1/Jd", "1/Jg", "1/J1", "1/J2", "1/m1", "1/m2")
+OMEGA2, IJD, IJG, IJ1, IJ2, IM1, IM2 = range(len(PACKED), len(PACKED) + len(DERIVED))
 
 
 def pack(p: Parameters) -> np.ndarray:
-    """Parameters as the float vector the kernels read."""
-    return np.array([float(getattr(p, n)) for n in PACKED])
+    """Parameters as the float vector the kernels read (:data:`PACKED`, then :data:`DERIVED`)."""
+    v = [float(getattr(p, n)) for n in PACKED]
+    v.append(v[OMEGA1] * v[Z1] / v[Z2])
+    v.extend(1.0 / v[i] for i in (JD, JG, J1, J2, M1, M2))
+    return np.array(v)
 
 
 def harmonic_torques(p: Parameters) -> np.ndarray:
@@ -100,7 +106,7 @@ def _forcing(t, p, tq):
 def _mesh_core(t, Y, iy, p, sa, ca, e, de):
     """δ, δ̇ (eq. 4) and sin, cos of φ1 and φ2 at the state Y[iy]."""
     w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
+    w2 = p[OMEGA2]
     ph1 = w1 * t + Y[iy, 3]
     ph2 = w2 * t + Y[iy, 6]
     s1, c1 = math.sin(ph1), math.cos(ph1)
@@ -113,7 +119,7 @@ def _mesh_core(t, Y, iy, p, sa, ca, e, de):
 def _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2):
     """δ, δ̇ (eq. 4) at the state Y[iy] given sin, cos of φ1 = ω1 t + θ1 and φ2 = ω2 t + θ2."""
     w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
+    w2 = p[OMEGA2]
     dph1 = w1 + Y[iy, 11]
     dph2 = w2 + Y[iy, 14]
     r1, r2 = p[RHO1], p[RHO2]
@@ -130,7 +136,7 @@ def _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2):
 def _rhs_core(t, Y, iy, p, sa, ca, Td, Tg, e, de, D, rd):
     """ẏ into D[rd] at the state Y[iy] given the time terms; returns δ, δ̇ (see :func:`rhs`)."""
     w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
+    w2 = p[OMEGA2]
     s1, c1 = math.sin(w1 * t + Y[iy, 3]), math.cos(w1 * t + Y[iy, 3])
     s2, c2 = math.sin(w2 * t + Y[iy, 6]), math.cos(w2 * t + Y[iy, 6])
     return _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2)
@@ -140,15 +146,15 @@ def _rhs_core(t, Y, iy, p, sa, ca, Td, Tg, e, de, D, rd):
 def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
     """:func:`_rhs_core` given sin, cos of φ1 and φ2 (the integrator rotates them between stages)."""
     w1 = p[OMEGA1]
-    w2 = w1 * p[Z1] / p[Z2]
+    w2 = p[OMEGA2]
     d, dd = _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2)
     Fm = p[CM] * dd + p[KM] * backlash(d, p[B])
 
     # drive and load inertias
     tw1 = p[KT1] * (Y[iy, 0] - Y[iy, 3]) + p[CT1] * (Y[iy, 8] - Y[iy, 11])  # torque in the input shaft
     tw2 = p[KT2] * (Y[iy, 6] - Y[iy, 7]) + p[CT2] * (Y[iy, 14] - Y[iy, 15])  # torque in the output shaft
-    a_d = (Td - tw1) / p[JD]
-    a_g = (tw2 - Tg) / p[JG]
+    a_d = (Td - tw1) * p[IJD]
+    a_g = (tw2 - Tg) * p[IJG]
 
     # gear 1: xg1 = x1 + ρ1 cos φ1, yg1 = y1 − ρ1 sin φ1
     m, r = p[M1], p[RHO1]
@@ -157,9 +163,9 @@ def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
     rx = m * r * dph2 * c - p[CX1] * Y[iy, 9] - p[KX1] * Y[iy, 1] - Fm * sa
     ry = -m * r * dph2 * s - m * p[G] - p[CY1] * Y[iy, 10] - p[KY1] * Y[iy, 2] - Fm * ca
     rt = tw1 - Fm * p[RB1]
-    a_t1 = (rt + r * (s * rx + c * ry)) / p[J1]
-    a_x1 = (rx + m * r * s * a_t1) / m
-    a_y1 = (ry + m * r * c * a_t1) / m
+    a_t1 = (rt + r * (s * rx + c * ry)) * p[IJ1]
+    a_x1 = rx * p[IM1] + r * s * a_t1
+    a_y1 = ry * p[IM1] + r * c * a_t1
 
     # gear 2: xg2 = x2 + ρ2 cos φ2, yg2 = y2 + ρ2 sin φ2
     m, r = p[M2], p[RHO2]
@@ -168,9 +174,9 @@ def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
     rx = m * r * dph2 * c - p[CX2] * Y[iy, 12] - p[KX2] * Y[iy, 4] + Fm * sa
     ry = m * r * dph2 * s - m * p[G] - p[CY2] * Y[iy, 13] - p[KY2] * Y[iy, 5] + Fm * ca
     rt = -tw2 + Fm * p[RB2]
-    a_t2 = (rt + r * (s * rx - c * ry)) / p[J2]
-    a_x2 = (rx + m * r * s * a_t2) / m
-    a_y2 = (ry - m * r * c * a_t2) / m
+    a_t2 = (rt + r * (s * rx - c * ry)) * p[IJ2]
+    a_x2 = rx * p[IM2] + r * s * a_t2
+    a_y2 = ry * p[IM2] - r * c * a_t2
 
     for i in range(8):
         D[rd, i] = Y[iy, 8 + i]
@@ -365,7 +371,7 @@ def output_vector(t: float, y: np.ndarray, p: np.ndarray, out: np.ndarray) -> No
     out[17] = dd
     out[18] = p[CM] * dd + p[KM] * backlash(d, p[B])
     out[19] = p[OMEGA1] + y[8]
-    out[20] = p[OMEGA1] * p[Z1] / p[Z2] + y[15]
+    out[20] = p[OMEGA2] + y[15]
     out[21] = 1.0 if d > p[B] else (-1.0 if d < -p[B] else 0.0)
     out[22] = d
     out[23] = d

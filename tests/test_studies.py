@@ -32,6 +32,22 @@ def test_chunks_cover_the_range_in_visiting_order():
         chunks(v, 2, "sideways")
 
 
+def test_chunks_balance_a_cost():
+    """With a cost, contiguous pieces carry about equal cost (cost ∝ 1/v: the low end is dear)."""
+    v = np.linspace(50.0, 900.0, 851)
+    for branch in ("up", "down"):
+        for n in (2, 3, 8):
+            parts = chunks(v, n, branch, cost=lambda x: 1.0 / x)
+            assert np.array_equal(np.concatenate(parts), v if branch == "up" else v[::-1])
+            loads = np.array([np.sum(1.0 / c) for c in parts])
+            assert len(parts) == n and loads.max() / loads.mean() < 1.02, loads
+    even = chunks(v, 2, "up")
+    assert np.sum(1.0 / even[0]) > 2 * np.sum(1.0 / even[1])  # equal counts: unbalanced
+    assert [len(c) for c in chunks(np.arange(3.0), 3, "up", cost=lambda x: 10.0**x)] == [1, 1, 1]
+    with pytest.raises(ValueError, match="cost"):
+        chunks(v, 2, "up", cost=lambda x: -1.0)
+
+
 def test_bad_input_is_refused(fmu_path):
     with pytest.raises(KeyError, match="control"):
         sweep("speed", [1.0, 2.0], st=TINY, workers=1, fmu=fmu_path, progress=False)
