@@ -35,6 +35,8 @@ def _load_library():
 
 
 lib = _load_library()
+# do_step reads the torque inputs by attribute, in the library's order
+assert lib.TORQUE_INPUTS == ("Td", "Td_amp", "Td_omega", "Td_phase", "Tg", "Tg_amp", "Tg_omega", "Tg_phase")
 
 # pythonfmu 0.7.0 (Linux) keeps a static std::shared_ptr<PyState>, set at the first
 # instantiation. Its binary has STB_GNU_UNIQUE symbols, so dlclose never unloads it, and at
@@ -124,8 +126,11 @@ class GearRotorBearing(Fmi2Slave):
         self._set_outputs(lib.initial_outputs())
         self._in_init = False
         self._preview_values = None
+        self._output_index = {}  # value reference -> index in the output vector (Real outputs)
         for i, (name, desc, kind) in enumerate(lib.OUTPUTS):
             cls = Integer if kind == "int" else Real
+            if kind != "int":
+                self._output_index[len(self.vars)] = i  # the reference register_variable assigns
             self.register_variable(cls(
                 name, causality=Fmi2Causality.output,
                 variability=Fmi2Variability.discrete if kind == "int" else Fmi2Variability.continuous,
@@ -150,7 +155,12 @@ class GearRotorBearing(Fmi2Slave):
     def get_real(self, vrs):
         if self._in_init:
             self._preview()
-        return super().get_real(vrs)
+        try:  # outputs only (the usual request): straight from the output list
+            index = self._output_index
+            vals = self._vals
+            return [vals[index[vr]] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
 
     def get_integer(self, vrs):
         if self._in_init:
@@ -186,7 +196,8 @@ class GearRotorBearing(Fmi2Slave):
             self.log(self._error or "the model was not initialised", Fmi2Status.error)
             return False
         try:
-            self._session.step(current_time, step_size, [getattr(self, n) for n in lib.TORQUE_INPUTS])
+            self._session.step(current_time, step_size, [self.Td, self.Td_amp, self.Td_omega, self.Td_phase,
+                                                         self.Tg, self.Tg_amp, self.Tg_omega, self.Tg_phase])
         except lib.StepError as exc:
             self.log(str(exc), Fmi2Status.error)
             return False
