@@ -78,9 +78,11 @@ def main() -> None:
         )
         res[backend] = time.perf_counter() - t0
         pts = float(ds.wall.sum())
+        per_chunk = [float(ds.wall.where(ds.chunk_id == k).sum()) for k in range(chunks)]
         print(
             f"{backend:8s}: {res[backend]:7.1f} s wall ({pts:.1f} s summed over points; "
-            f"{pts / len(values) * 1e3:.1f} ms per point)"
+            f"{pts / len(values) * 1e3:.1f} ms per point; per chunk "
+            f"{', '.join(f'{x:.1f}' for x in per_chunk)} s)"
         )
         res[backend + "_ds"] = ds
     if "library" in res:

@@ -118,14 +118,16 @@ def zero_one_test(phi: np.ndarray, n_c: int = 100,
     j = np.arange(1, N + 1)
     n = np.arange(1, n_cut + 1)
     Ephi = phi.mean()
-    Kc = np.empty(n_c)
-    for i, ci in enumerate(c):
-        p = np.cumsum(phi * np.cos(j * ci))
-        q = np.cumsum(phi * np.sin(j * ci))
-        M = np.array([np.mean((p[k:] - p[:-k]) ** 2 + (q[k:] - q[:-k]) ** 2) for k in n])
-        D = M - Ephi**2 * (1 - np.cos(n * ci)) / (1 - np.cos(ci))
-        if np.std(D) == 0:
-            Kc[i] = 0.0
-        else:
-            Kc[i] = np.corrcoef(n, D)[0, 1]
+    # all c at once: rows of P, Q are p_c, q_c
+    P = np.cumsum(phi * np.cos(np.outer(c, j)), axis=1)
+    Q = np.cumsum(phi * np.sin(np.outer(c, j)), axis=1)
+    M = np.empty((n_c, n_cut))
+    for k in n:
+        M[:, k - 1] = np.mean((P[:, k:] - P[:, :-k]) ** 2 + (Q[:, k:] - Q[:, :-k]) ** 2, axis=1)
+    D = M - Ephi**2 * (1 - np.cos(np.outer(c, n))) / (1 - np.cos(c))[:, None]
+    Dc = D - D.mean(axis=1, keepdims=True)
+    nc = n - n.mean()
+    sd = np.sqrt(np.sum(Dc**2, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        Kc = np.where(sd > 0, (Dc @ nc) / (sd * np.sqrt(np.sum(nc**2))), 0.0)
     return ZeroOne(float(np.median(Kc)), Kc, c, n_cut)
