@@ -475,7 +475,8 @@ class Master:
         t_stop: float,
         progress: bool | None = None,
         schedule: Iterable[tuple[float, float]] | None = None,
-    ) -> xr.Dataset:
+        as_dataset: bool = True,
+    ) -> xr.Dataset | dict[str, np.ndarray]:
         """Simulate from ``start`` to ``t_stop``; returns the recorded Dataset (time × variables).
 
         ``t_stop`` is rounded to a whole number of steps (within 1e-9 of a step).
@@ -484,6 +485,8 @@ class Master:
         ``H_j`` from ``t_{j-1}`` (the start for j = 1) to ``t_j``, each span a whole number of
         steps (within 1e-9 of a step), the last ``t_j`` equal to ``t_stop``; None: ``self.step``
         throughout.
+        as_dataset: False returns plain arrays instead, {"time": ..., "comp.var": ...} (no units
+        or attributes; cheaper for many short runs).
         """
         self.validate(t_stop)
         times = self._times(t_stop, schedule)
@@ -492,6 +495,8 @@ class Master:
             data = loop.run(progress)
         finally:
             self.last_loop_stats = loop.stats
+        if not as_dataset:
+            return {"time": times, **{f"{cn}.{vn}": data[:, j] for j, (cn, vn) in enumerate(loop.rec_names)}}
         return self._dataset(loop, data, times, schedule is not None)
 
     def _times(self, t_stop: float, schedule: Iterable[tuple[float, float]] | None) -> np.ndarray:
@@ -914,7 +919,7 @@ class _Loop:
                     for uj, yi, wa, wb in plan:
                         Z[uj] = wa * Z[yi] + wb * P[yi] if wb else Z[yi]
             for s in steppers:
-                if not (jacobi or first_zero):
+                if not (jacobi or first_zero or (k and s["static_in"])):  # (static: gathered at k = 0)
                     for uj, yi, wa, wb in s["plan"]:
                         Z[uj] = wa * Z[yi] + wb * P[yi] if wb else Z[yi]
                 ysl = s["ysl"]

@@ -320,10 +320,10 @@ class FMURunner:
             schedule.append((n_a * T, T / st.steps_per_T))
         schedule.append((n_tot * T, T / st.samples_per_T))
         m = self._master(p, fmu_params(p, y0, st))
-        ds = m.run(n_tot * T, progress=False, schedule=schedule)
-        self.stats["steps"] += ds.sizes["time"] - 1
+        ds = m.run(n_tot * T, progress=False, schedule=schedule, as_dataset=False)
+        self.stats["steps"] += len(ds["time"]) - 1
         self.stats["runs"] += 1
-        k = ds.time.values / T
+        k = ds["time"] / T
         on_T = np.abs(k - np.round(k)) < 1e-9
         iP = np.flatnonzero(on_T & (np.round(k) >= n_tr + 1))  # Poincaré instants (n_tr + 1 ... n_tot) T
         i_w = int(np.flatnonzero(on_T & (np.round(k) == n_a))[0])  # window start n_a T
@@ -331,8 +331,8 @@ class FMURunner:
             raise RuntimeError(f"expected {st.n_poincare} Poincaré samples, got {len(iP)}")
         P = _columns(ds, POINCARE_VARS)[iP]
         tP = (n_tr + 1 + np.arange(len(P))) * T
-        w = {n: ds[f"gearbox.{n}"].values[i_w:-1].copy() for n in WINDOW_VARS}
-        t = ds.time.values[i_w:-1].copy()
+        w = {n: ds[f"gearbox.{n}"][i_w:-1].copy() for n in WINDOW_VARS}
+        t = ds["time"][i_w:-1].copy()
         y_start = _columns(ds, STATE_NAMES)[0]  # read back from the FMU at t = 0
         Yw = _columns(ds, STATE_NAMES)[i_w:-1]
         ext = _columns(ds, EXTREMES)[iP[0] + 1 :]  # the steps after the first Poincaré instant
@@ -347,8 +347,8 @@ class FMURunner:
             self.master = None
 
 
-def _columns(ds, names) -> np.ndarray:
-    return np.column_stack([ds[f"gearbox.{n}"].values for n in names])
+def _columns(ds: dict[str, np.ndarray], names) -> np.ndarray:
+    return np.column_stack([ds[f"gearbox.{n}"] for n in names])
 
 
 def classify(r: PointResult, st: Settings) -> dict:
