@@ -94,13 +94,20 @@ def chunks(values: np.ndarray, n_chunks: int, branch: str, cost=None) -> list[np
     return [c for c in np.split(v, cuts) if len(c)]
 
 
+#: fixed cost of a point in internal-step equivalents: its ~1000 FMU communication steps (window,
+#: Poincaré instants) at ~20 µs each against ~0.45 µs per internal step (benchmarks/bench_sweep.py)
+POINT_OVERHEAD_STEPS = 50_000
+
+
 def point_cost(base: Parameters, control: str, st: Settings):
-    """Cost model of a sweep point for :func:`chunks`: its internal integration steps."""
+    """Cost model of a sweep point for :func:`chunks`: its internal integration steps plus a
+    fixed overhead (:data:`POINT_OVERHEAD_STEPS`)."""
     from gearbox_fmu.integrate import grid_step
 
     def cost(value: float) -> float:
         p = point_params(base, control, value)
-        return periods(p, st.t_transient_cont, st)[1] * p.T / grid_step(p.Tm, st.h_max)
+        steps = periods(p, st.t_transient_cont, st)[1] * p.T / grid_step(p.Tm, st.h_max)
+        return steps + POINT_OVERHEAD_STEPS
 
     return cost
 
