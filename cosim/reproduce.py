@@ -81,7 +81,7 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             t_transient=1.0,
             t_transient_cont=0.3,
             n_poincare=100,
-            n_window=5,
+            n_window=6,
             samples_per_T=160,
             lle_periods=30,
             backend=backend,
@@ -104,8 +104,8 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             t_transient=4.0,
             t_transient_cont=3.0,
             n_poincare=100,
-            n_window=10,
-            samples_per_T=320,
+            n_window=6,  # spectra: f_r/6 bins (f_r/2, f_r/3 resolved) up to 4 f_m
+            samples_per_T=160,
             lle_periods=100,
             backend=backend,
         )
