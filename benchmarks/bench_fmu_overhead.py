@@ -1,7 +1,7 @@
 """FMU overhead per doStep: the gearbox FMU against a do-nothing pythonfmu FMU of the same interface.
 
 Both FMUs are driven as a co-simulation master drives them: per communication step,
-setReal of the 2 inputs, doStep, getReal of the 21 Real outputs and getInteger of the
+setReal of the held torques Td, Tg, doStep, getReal of the 23 Real outputs and getInteger of the
 contact flag. The gearbox uses a communication step (1e-9 s) far below its internal grid
 step, so no grid step is taken: what remains is the glue, the session, the stepper and the
 dense-output sub-step (one RK4 step from the anchor) that every output needs.
@@ -33,13 +33,14 @@ NULL_SCRIPT = textwrap.dedent('''
     """A pythonfmu FMU with the gearbox's interface that does nothing in do_step."""
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
+    INPUTS = {inputs!r}
     OUTPUTS = {outputs!r}
 
 
     class NullGearboxBench(Fmi2Slave):
         def __init__(self, **kwargs):
             super().__init__(**kwargs)
-            for name in ("Td", "Tg"):
+            for name in INPUTS:
                 setattr(self, name, 0.0)
                 self.register_variable(Real(name, causality=Fmi2Causality.input,
                                             variability=Fmi2Variability.continuous))
@@ -56,9 +57,9 @@ NULL_SCRIPT = textwrap.dedent('''
 ''')
 
 
-def build_null(folder: Path, real_outputs: list[str]) -> Path:
+def build_null(folder: Path, inputs: list[str], real_outputs: list[str]) -> Path:
     script = folder / "NullGearboxBench.py"
-    script.write_text(NULL_SCRIPT.format(outputs=real_outputs))
+    script.write_text(NULL_SCRIPT.format(inputs=inputs, outputs=real_outputs))
     return build_fmu(script, folder / "NullGearboxBench.fmu", state=False)
 
 
@@ -128,12 +129,14 @@ def main() -> None:
         raise SystemExit(f"{GEARBOX} missing: run `python -m gearbox_fmu build` first")
     md = read_model_description(GEARBOX)
     real_outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
-        null = build_null(Path(tmp), real_outputs)
+        null = build_null(Path(tmp), inputs, real_outputs)
         import gearbox_fmu
 
         print(f"library: {Path(gearbox_fmu.__file__).parent}")
-        print(f"interface: 2 Real inputs, {len(real_outputs)} Real + 1 Integer outputs; "
+        print(f"interface: {len(inputs)} Real inputs (Td, Tg set per step), {len(real_outputs)} Real + "
+              f"1 Integer outputs; "
               f"{args.steps} doSteps of {args.dt:g} s per run, best of {args.rounds} alternating runs")
         us_null, us_gear = time_pair([null, GEARBOX], args.steps, args.rounds, args.dt)
     print(f"do-nothing pythonfmu FMU : {us_null:8.2f} us per step")

@@ -114,13 +114,27 @@ def waterfall(wf, ax=None, kind: str = "image", x: str = "Hz", f_max: float | No
     raise ValueError(f"kind={kind!r}: use 'image' or '3d'")
 
 
+#: motion-class families of the bifurcation diagrams: (label, colour)
+CLASS_COLOURS = {"1T": ("1T-periodic", "#1f4e9c"), "nT": ("nT-periodic, n ≥ 2", "#2ca02c"),
+                 "quasi-periodic": ("quasi-periodic", "#ff7f0e"), "chaotic": ("chaotic", "#d62728"),
+                 "other": ("undecided", "0.6")}
+
+
+def _family(c: str) -> str:
+    if c == "1T":
+        return "1T"
+    if c.endswith("T") and c[:-1].isdigit():
+        return "nT"
+    return c if c in ("quasi-periodic", "chaotic") else "other"
+
+
 def bifurcation_diagram(bif, ax=None, scale: float | None = None, unit: str | None = None, s: float = 1.0,
-                        color: str = "k"):
+                        color: str | None = None):
     """Bifurcation diagram: control parameter on x, Poincaré values of one coordinate on y.
 
     Values are shown in the display unit of ``bif.coord_unit`` (µm for m) unless ``scale`` and
-    ``unit`` are given. With ``bif.classes`` the class of each point is written under the axis
-    when it changes.
+    ``unit`` are given. With ``bif.classes`` (and no ``color``) each point is coloured by its
+    motion-class family (:data:`CLASS_COLOURS`, legend below the axes); else in ``color`` (black).
     """
     ax = _ax(ax)
     du, k = _disp(bif.coord_unit)
@@ -128,17 +142,21 @@ def bifurcation_diagram(bif, ax=None, scale: float | None = None, unit: str | No
         k, du = scale, unit or bif.coord_unit
     xs = np.concatenate([np.full(len(v), pv) for pv, v in zip(bif.param, bif.values, strict=True)])
     ys = np.concatenate([np.asarray(v, float).ravel() for v in bif.values]) * k
-    ax.scatter(xs, ys, s=s, c=color, marker=".", linewidths=0)
+    if bif.classes and color is None:
+        fam = np.concatenate([np.full(len(v), _family(c))
+                              for c, v in zip(bif.classes, bif.values, strict=True)])
+        for key, (label, col) in CLASS_COLOURS.items():
+            m = fam == key
+            if np.any(m):
+                n_pts = len({pv for pv, c in zip(bif.param, bif.classes, strict=True) if _family(c) == key})
+                ax.scatter(xs[m], ys[m], s=s, c=col, marker=".", linewidths=0, label=f"{label} ({n_pts})")
+        leg = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=5, fontsize=7, frameon=False,
+                        markerscale=8, handletextpad=0.2, columnspacing=1.0)
+        leg.set_title("motion class (points)", prop={"size": 7})
+    else:
+        ax.scatter(xs, ys, s=s, c=color or "k", marker=".", linewidths=0)
     ax.set_xlabel(f"{bif.param_name} [{bif.param_unit}]")
     ax.set_ylabel(f"{bif.coord_name} at Poincaré sections [{du}]")
-    if bif.classes:
-        prev = None
-        for pv, c in zip(bif.param, bif.classes, strict=True):
-            if c != prev:
-                ax.axvline(pv, color="0.8", lw=0.5, zorder=0)
-                ax.annotate(c, (pv, 0), xycoords=("data", "axes fraction"), xytext=(2, 2),
-                            textcoords="offset points", fontsize=7, rotation=90, va="bottom")
-                prev = c
     return ax
 
 

@@ -140,7 +140,7 @@ def _impact_text(ds: xr.Dataset) -> str:
 
 IMPACT_WHY = (
     "the spec's consistent equations and the free rotation (drift-free start) change the "
-    "response; the class is read from δ over the sampled window"
+    "response; the class is read from the extremes of δ over every period after the transient"
 )
 
 
@@ -648,14 +648,15 @@ def sweep_figures(sweeps: dict[str, xr.Dataset]) -> dict[str, bytes]:
     for key, ds in sweeps.items():
         name, unit, factor = labels[key]
         v = ds.value.values * factor
-        fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+        fig, ax = plt.subplots(2, 2, figsize=(12, 9))
         fr = 1.0 / ds["T"].sel(branch="up").values  # z1 = z2: T = 2π/ω1
         order = ds.order.values
         for j, br in enumerate(("up", "down")):
             A = ds.A_x1.sel(branch=br).values
             f_common = order * float(np.nanmean(fr)) if key != "fig7" else order
             wf = Waterfall(v, f_common, A, name, unit, "m", "x1", fr)
-            plots.waterfall(wf, ax=ax[0, j], x="Hz")
+            f_max = 3 * 20 + 2  # orders: to 3 f_m (z1 = 20), the paper's range
+            plots.waterfall(wf, ax=ax[0, j], x="Hz", f_max=f_max if key == "fig7" else f_max * np.nanmean(fr))
             if key == "fig7":
                 ax[0, j].set_ylabel("frequency f / f_r [1]")
             ax[0, j].set_title(f"{br} sweep: spectrum of x1")
@@ -667,7 +668,7 @@ def sweep_figures(sweeps: dict[str, xr.Dataset]) -> dict[str, bytes]:
                 unit,
                 "x1",
                 "m",
-                ["nT" if _periodic(c) else c for c in ds.motion.sel(branch=br).values],
+                [str(c) for c in ds.motion.sel(branch=br).values],
             )
             plots.bifurcation_diagram(bif, ax=ax[1, j])
             y = P[np.isfinite(P)] * 1e6  # µm, as displayed
@@ -745,16 +746,19 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
             else ""
         )
         + ".</li>"
-        f"<li>Communication step T/{ss.get('steps_per_T')} (window T/{ss.get('samples_per_T')}); sources "
-        "held at their step-midpoint values; internal step ≤ "
-        f"{ss.get('h_max')} s.</li>"
+        "<li>The harmonic torque sources pass their whole signal (mean, amplitude, frequency, phase) to "
+        "the FMU's torque inputs, so the communication step does not change the trajectory: each point "
+        f"is one run with the transient as one step, the Poincaré periods at T/{ss.get('steps_per_T')} "
+        f"and the last {ss.get('n_window')} periods at T/{ss.get('samples_per_T')} (spectra, waveforms); "
+        f"internal step ≤ {ss.get('h_max')} s.</li>"
         "<li>Motion class: Poincaré observables free of the free rotation (δ, bearing motions, "
         f"shaft twists); nT when they repeat with a period n ≤ 32 within {ss.get('tol')} × the attractor "
         "size; otherwise the "
         "0-1 test K on δ at the sections and, where computed, the largest Lyapunov exponent (LLE) of the "
         f"library's period map ({ss.get('lle_periods')} periods at sweep points, {cs.get('lle_periods')} at "
         "single points; the LLE decides when they disagree). Impact: the paper's I/II/III and the contact "
-        "reading, from δ over the sampled window.</li>"
+        "reading, from the FMU's δ extremes over every period after the transient (delta_max, "
+        "delta_min: between the samples too).</li>"
         "<li>The model is the spec's (shared/spec/model.md): the paper's typos and sign inconsistency "
         "corrected, which changes responses; so do the free rotation's initial speed and the classification "
         "method. θ1 contains the free rotation, so bifurcation diagrams use x1.</li></ul>"

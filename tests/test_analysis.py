@@ -245,6 +245,8 @@ def test_figures_have_units(tmp_path):
     assert "[r/min]" in axes[1].get_xlabel() and "[µm]" in axes[1].figure.axes[-1].get_ylabel()
     assert "[µm]" in axes[2].get_zlabel()
     assert "[µm]" in axes[3].get_ylabel() and "[r/min]" in axes[3].get_xlabel()
+    legend = [x.get_text() for x in axes[3].get_legend().get_texts()]  # points coloured by class family
+    assert legend == ["1T-periodic (2)", "nT-periodic, n ≥ 2 (1)", "chaotic (2)"]
     assert "[µm]" in axes[4].get_xlabel() and "[mm/s]" in axes[4].get_ylabel()
     assert "[µm]" in axes[5].get_ylabel() and "[s]" in axes[5].get_xlabel()
     assert "[kN]" in axes[6].get_ylabel()
