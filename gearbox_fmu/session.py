@@ -77,7 +77,7 @@ class Session:
         if len(tq) != 8 or not all(math.isfinite(v) for v in tq):
             bad = ", ".join(f"{n}={v!r}" for n, v in zip(TORQUE_INPUTS, tq, strict=False)
                             if not math.isfinite(v))
-            raise StepError(f"non-finite torque input {bad or tq!r} at t={t!r}")
+            raise StepError(f"non-finite torque input {bad or repr(list(tq))} at t={t!r}")
         if abs(t - self.stepper.t) > 1e-9 * max(1.0, abs(t)):
             raise StepError(f"step starts at t={t!r} but the model is at t={self.stepper.t!r}")
         status = self.stepper.advance(t + dt, tq, self.outputs)

@@ -121,9 +121,11 @@ def test_tdr_continuation_sets_the_new_drift_free_speed_and_wraps_the_angle():
 
 
 def test_fmu_point_from_a_given_state_follows_the_library(fmu_path):
-    """A point started from a state (init_mode 1) through the master tracks the monolithic library."""
+    """A point started from a state (init_mode 1) through the master (whole harmonic signals, one
+    run with the transient as one step) follows the monolithic library to 1e-9: sections, window
+    and the δ extremes."""
     p = Parameters(omega1=300.0)
-    st = Settings(t_transient=0.0, n_poincare=6, n_window=2, samples_per_T=320, steps_per_T=64)
+    st = Settings(t_transient=0.0, n_poincare=6, n_window=2, samples_per_T=320, steps_per_T=1)
     lib = LibraryRunner().run_point(p, None, 0.2, st)
     r = FMURunner(fmu_path)
     try:
@@ -133,8 +135,18 @@ def test_fmu_point_from_a_given_state_follows_the_library(fmu_path):
     np.testing.assert_allclose(f.y0, lib.y_end, rtol=1e-12, atol=1e-15)
     ref = LibraryRunner().run_point(p, lib.y_end, 0.0, st)
     scale = np.abs(ref.P[:, 1]).max()
-    assert np.abs(f.P[:, 1] - ref.P[:, 1]).max() < 0.05 * scale  # x1 at the sections
+    assert np.abs(f.P[:, 1] - ref.P[:, 1]).max() < 1e-9 * scale  # x1 at the sections
+    assert np.abs(f.w["delta"] - ref.w["delta"]).max() < 1e-9 * np.ptp(ref.w["delta"])
+    assert math.isclose(f.delta_max, ref.delta_max, rel_tol=1e-9)
+    assert math.isclose(f.delta_min, ref.delta_min, rel_tol=1e-9, abs_tol=1e-15)
     assert np.allclose(f.tP, ref.tP) and math.isclose(f.t[0], ref.t[0])
+    with_transient = FMURunner(fmu_path)
+    try:  # a transient (one communication step) before the sections: still the library's
+        g = with_transient.run_point(p, lib.y_end, 0.1, st)
+    finally:
+        with_transient.close()
+    ref2 = LibraryRunner().run_point(p, lib.y_end, 0.1, st)
+    assert np.abs(g.P[:, 1] - ref2.P[:, 1]).max() < 1e-9 * scale
 
 
 def test_parallel_engine_equals_serial(fmu_path):
