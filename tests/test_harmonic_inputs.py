@@ -114,3 +114,19 @@ def test_schedule_times_and_errors(fmu_path):
         with pytest.raises(ValueError, match="communication step"):
             m.run(T, schedule=[(T, -1.0)])
     assert math.isfinite(float(ds["gearbox.delta_max"].values[-1]))
+
+
+def test_fmpy_simulate_fmu_with_harmonic_start_values(fmu_path):
+    """No source at all: eq. (7) through the inputs' start values in fmpy.simulate_fmu, sampled once
+    per period, equals the library."""
+    from fmpy import simulate_fmu
+
+    p = Parameters()
+    w = p.omega1
+    r = simulate_fmu(str(fmu_path), stop_time=N_PER * p.T, output_interval=p.T,
+                     start_values={"Td_amp": p.Tdr, "Td_omega": w, "Tg_amp": p.Tgr, "Tg_omega": p.omega2},
+                     output=["x1", "theta_1_dot"])
+    ref = solve(p, N_PER * p.T, t_eval=np.arange(N_PER + 1) * p.T)
+    assert len(r) == N_PER + 1
+    for name in ("x1", "theta_1_dot"):
+        assert np.max(np.abs(r[name] - ref[name])) <= 1e-12 * np.max(np.abs(ref[name])), name
