@@ -1,7 +1,8 @@
 """The README figure: δ with the ±b band and the mesh force Fm at 500 r/min, through the FMU.
 
 Runs build/GearRotorBearing.fmu with fmpy's ``simulate_fmu``, the paper's harmonic torques (eq. 7)
-given as input signals; writes docs/delta_Fm_500rpm.png. ``python docs/readme_figure.py``
+given through the torque inputs' harmonic parts (start values: exact within every step); writes
+docs/delta_Fm_500rpm.png. ``python docs/readme_figure.py``
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
-import numpy as np
 from fmpy import simulate_fmu
 
 from gearbox_fmu import RPM, Parameters
@@ -23,12 +23,10 @@ ROOT = Path(__file__).resolve().parent.parent
 def main() -> Path:
     p = Parameters(omega1=500 * RPM)
     t_end, h = 3.0 + 2 * p.T, 5e-5
-    t = np.arange(0.0, t_end + h, h)
-    signals = np.array(list(zip(t, p.Tdm + p.Tdr * np.sin(p.omega1 * t),
-                                p.Tgm + p.Tgr * np.sin(p.omega2 * t), strict=True)),
-                       dtype=[("time", float), ("Td", float), ("Tg", float)])
+    harmonic = {"Td": p.Tdm, "Td_amp": p.Tdr, "Td_omega": p.omega1, "Td_phase": p.phid,
+                "Tg": p.Tgm, "Tg_amp": p.Tgr, "Tg_omega": p.omega2, "Tg_phase": p.phig}
     r = simulate_fmu(ROOT / "build" / "GearRotorBearing.fmu", stop_time=t_end, step_size=h,
-                     output_interval=h, input=signals, start_values={"omega1": p.omega1},
+                     output_interval=h, start_values={"omega1": p.omega1, **harmonic},
                      output=["delta", "Fm"])
     keep = r["time"] >= t_end - 2 * p.T
     tt = r["time"][keep] - r["time"][keep][0]
