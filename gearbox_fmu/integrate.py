@@ -11,9 +11,14 @@ Outputs between grid points come from an RK4 sub-step taken from the preceding g
 (a dense output that never feeds back into the grid trajectory): sampling a trajectory
 more or less often does not change it.
 
+The running extremes of δ (the FMU's ``delta_max``/``delta_min``) are widened segment by
+segment with the end values and the interior extremum of the cubic Hermite interpolant.
+
 Speed: a grid step evaluates F at its end point (it needs δ there for the crossing test)
 and keeps it in the work array as the next step's first stage, so a step costs four
-evaluations of F; the time-only terms are computed once per stage time.
+evaluations of F; the time-only terms are computed once per stage time; sin, cos of the
+gear angles φ1, φ2 come from libm once per step (at its end, kept for the next step) and are
+turned to the stages by the stage's angle increment (Taylor polynomials, |Δφ| ≲ 0.05).
 """
 
 from __future__ import annotations
@@ -513,10 +518,11 @@ def extrema(w: np.ndarray) -> tuple[float, float]:
 
 @dataclass
 class Stepper:
-    """Integrator state for a zero-order-hold driver (an FMU): inputs switch at step starts.
+    """Integrator state for a stepping driver (an FMU): the torque law switches at step starts.
 
-    The anchor ``(t_a, y_a)`` is a grid point, or the time an input last changed; with
-    constant inputs the trajectory does not depend on how the time is cut into steps.
+    The anchor ``(t_a, y_a)`` is a grid point, or the time the torque law last changed; with a
+    constant law (held torques, or a whole harmonic signal) the trajectory does not depend on
+    how the time is cut into steps.
     """
 
     p: np.ndarray
