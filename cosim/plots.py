@@ -128,15 +128,18 @@ def _family(c: str) -> str:
     return c if c in ("quasi-periodic", "chaotic") else "other"
 
 
-def bifurcation_diagram(bif, ax=None, scale: float | None = None, unit: str | None = None, s: float = 1.0,
-                        color: str | None = None):
+def bifurcation_diagram(bif, ax=None, scale: float | None = None, unit: str | None = None,
+                        s: float | None = None, color: str | None = None):
     """Bifurcation diagram: control parameter on x, Poincaré values of one coordinate on y.
 
     Values are shown in the display unit of ``bif.coord_unit`` (µm for m) unless ``scale`` and
     ``unit`` are given. With ``bif.classes`` (and no ``color``) each point is coloured by its
     motion-class family (:data:`CLASS_COLOURS`, legend below the axes); else in ``color`` (black).
+    Marker size ``s``: by default 1 for dense sweeps (≥ 300 values), 4 for coarse ones.
     """
     ax = _ax(ax)
+    if s is None:
+        s = 1.0 if len(bif.param) >= 300 else 4.0
     du, k = _disp(bif.coord_unit)
     if scale is not None and scale != 1.0:
         k, du = scale, unit or bif.coord_unit
