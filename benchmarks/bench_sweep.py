@@ -61,6 +61,20 @@ def main() -> None:
         f"{sim_time:.0f} s simulated; communication step T/{a.steps_per_T}, window {a.n_window} T at "
         f"T/{a.samples_per_T}; h_max {a.h_max:g} s"
     )
+    # warm-up here, untimed: numba compiles (or loads) the kernels into its on-disk cache, which
+    # the workers then load; without it a stale cache would be compiled inside the first path's time
+    from dataclasses import replace as _replace
+
+    from cosim.studies import make_runner, run_case
+    from gearbox_fmu.parameters import Parameters
+
+    for backend in ("fmu", "library"):
+        warm = _replace(st, backend=backend, t_transient=0.01, n_poincare=2, n_window=1)
+        r = make_runner(warm, DEFAULT_FMU)
+        try:
+            run_case(r, Parameters(omega1=float(values[0])), warm)
+        finally:
+            r.close()
     res = {}
     for backend in ("fmu",) + (() if a.skip_library else ("library",)):
         from dataclasses import replace
@@ -92,12 +106,14 @@ def main() -> None:
         err = np.nanmax(np.abs(a_f - a_l)) / np.nanmax(np.abs(a_l))
         same = float(np.mean(res["fmu_ds"].motion.values == res["library_ds"].motion.values))
         print(f"ratio FMU / library: {ratio:.2f} (goal <= 1.3)")
-    t_full = res["fmu"] if len(values) == 851 else res["fmu"] * 851 / len(values)
-    what = (
-        "measured"
-        if len(values) == 851
-        else f"extrapolated from {len(values)} speeds (x {851 / len(values):.1f})"
-    )
+    if len(values) == 851:
+        t_full, what = res["fmu"], "measured"
+    else:  # the points' time scaled to 851 speeds over the workers, plus this run's fixed part
+        pts = float(res["fmu_ds"].wall.sum())
+        fixed = max(res["fmu"] - pts / a.workers, 0.0)
+        t_full = fixed + pts * 851 / len(values) / a.workers
+        what = (f"estimated from {len(values)} speeds: point time x {851 / len(values):.1f} / workers "
+                f"+ {fixed:.1f} s")
     print(
         f"FMU path, full 851-speed sweep: {t_full:.0f} s ({what}); goal 60 s, at most 120 s: "
         f"{'met' if t_full <= 60 else ('within the maximum' if t_full <= 120 else 'missed')}"
