@@ -128,19 +128,33 @@ def _turn(S, C, d):
     return S * cd + C * sd, C * cd - S * sd
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _terms(t, k, kind, p, tq, tab):
+    """Time terms (Td, Tg, e, ė) at t: from the grid table ``tab`` (:func:`forcing_table`) when
+    t is grid point k (kind 0) or the midpoint after it (kind 1) and the table exists; else
+    computed (:func:`~gearbox_fmu.model._forcing`)."""
+    n = tab.shape[1]
+    if k < 0 or n == 0:
+        return _forcing(t, p, tq)
+    row = k % n
+    Td = tq[0] + tq[1] * tab[kind, row, 0] if tq[1] != 0.0 else tq[0]
+    Tg = tq[4] + tq[5] * tab[kind, row, 1] if tq[5] != 0.0 else tq[4]
+    return Td, Tg, tab[kind, row, 2], tab[kind, row, 3]
+
+
 @njit(cache=True, error_model="numpy")
-def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2):
-    """Classical RK4 of size s from (t, w[iy]) into w[iout], given w[ik1] = F(t, w[iy]) and
-    S1, C1, S2, C2 = sin, cos of φ1, φ2 at (t, w[iy]).
+def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
+    """Classical RK4 of size s from (t, w[iy]) into w[iout], given w[ik1] = F(t, w[iy]),
+    S1, C1, S2, C2 = sin, cos of φ1, φ2 at (t, w[iy]) and the time terms (Td, Tg, e, ė) at the
+    midpoint (``fm``) and at t1 = t + s (``f1``).
 
     The stages' sin, cos of φ1, φ2 are those turned by the stage's angle increment
     (c s (ω + θ̇) of the stage's slope): one libm call per angle and step instead of four.
-    t1 = t + s is the end time. Returns the time terms (Td, Tg, e, ė) at t1.
+    Returns ``f1``.
     """
     w1 = p[OMEGA1]
     w2 = p[OMEGA2]
-    th = t + 0.5 * s
-    Td, Tg, e, de = _forcing(th, p, tq)
+    Td, Tg, e, de = fm
     for i in range(NSTATE):
         w[_TMP, i] = w[iy, i] + 0.5 * s * w[ik1, i]
     s1, c1 = _turn(S1, C1, 0.5 * s * (w1 + w[ik1, 3]))
@@ -151,7 +165,7 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2):
     s1, c1 = _turn(S1, C1, 0.5 * s * (w1 + w[_K2, 3]))
     s2, c2 = _turn(S2, C2, 0.5 * s * (w2 + w[_K2, 6]))
     _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K3, s1, c1, s2, c2)
-    Td, Tg, e, de = _forcing(t1, p, tq)
+    Td, Tg, e, de = f1
     for i in range(NSTATE):
         w[_TMP, i] = w[iy, i] + s * w[_K3, i]
     s1, c1 = _turn(S1, C1, s * (w1 + w[_K3, 3]))
@@ -159,7 +173,7 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2):
     _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K4, s1, c1, s2, c2)
     for i in range(NSTATE):
         w[iout, i] = w[iy, i] + s / 6.0 * (w[ik1, i] + 2.0 * w[_K2, i] + 2.0 * w[_K3, i] + w[_K4, i])
-    return Td, Tg, e, de
+    return f1
 
 
 @njit(cache=True, error_model="numpy")
@@ -288,12 +302,14 @@ def _extrema(d0, dd0, d1, dd1, s, t0, w):
 
 
 @njit(cache=True, error_model="numpy")
-def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
+def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep, k0, k1, tab):
     """One RK4 step of size s from (t, y) to t1 = t + s into ``out``, split at the crossings of δ = ±b.
 
     ``w`` is the work array (:func:`work`), prepared by :func:`_prepare`. F(t, y) comes from
     its memo when that holds the point (the end of the previous step); with ``keep`` the end
-    point's F is stored there for the next step. Returns the number of crossings located.
+    point's F is stored there for the next step. k0: grid index of t for a whole grid step
+    (s = h), else −1; k1: grid index of t1 if it is a grid point, else −1 (time terms there
+    from ``tab``). Returns the number of crossings located.
     """
     b = p[B]
     tol = _TOL_G * (b + 1e-6)
@@ -311,10 +327,12 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
         S1, C1, S2, C2 = w[_SC, 10], w[_SC, 11], w[_SC, 12], w[_SC, 13]
     else:
         ik1 = _K1
-        Td, Tg, e, de = _forcing(t, p, tq)
+        Td, Tg, e, de = _terms(t, k0, 0, p, tq, tab)
         S1, C1, S2, C2 = _trig(t, w, _Y0, p)
         d0, dd0 = _rhs_sc(w, _Y0, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
-    f = _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2)
+    f1 = _terms(t1, k1, 0, p, tq, tab)
+    f = _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2,
+             _terms(t + 0.5 * s, k0, 1, p, tq, tab), f1)
     d1, dd1 = _end(t1, p, sa, ca, f, keep, w)
     best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, s)
     n = 0
@@ -328,7 +346,8 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
             # Newton on the RK4 sub-step size (w[ik1] = F(tc, w[_YC]))
             sub = best
             for _ in range(6):
-                f = _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2)
+                f = _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
+                         _forcing(tc + 0.5 * sub, p, tq), _forcing(tc + sub, p, tq))
                 dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, f[2], f[3])
                 g = dg - best_c
                 if abs(g) <= tol or ddg == 0.0:
@@ -341,7 +360,8 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
                     nsub = 0.5 * (sub + rem)
                 if abs(nsub - sub) <= 1e-14 * s:
                     sub = nsub
-                    _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2)
+                    _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
+                         _forcing(tc + 0.5 * sub, p, tq), _forcing(tc + sub, p, tq))
                     break
                 sub = nsub
             n += 1
@@ -359,7 +379,8 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep):
                 for i in range(NSTATE):
                     out[i] = w[_YC, i]
                 return n
-            f = _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2)
+            f = _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2,
+                     _forcing(tc + 0.5 * rem, p, tq), f1)
             if n >= _MAX_CROSSINGS:
                 keep = False
                 d1, dd1 = _end(t1, p, sa, ca, f, False, w)
@@ -398,7 +419,7 @@ def _bad(y):
 
 
 @njit(cache=True)
-def advance(t_a, y_a, t_b, h, p, tq, y_b, w):
+def advance(t_a, y_a, t_b, h, p, tq, y_b, w, tab):
     """Move the anchor (t_a, y_a) to the last grid point ≤ t_b; write the state at t_b.
 
     ``y_a`` is updated in place; returns (new t_a, status). The state at t_b is an RK4
@@ -410,26 +431,26 @@ def advance(t_a, y_a, t_b, h, p, tq, y_b, w):
     t = t_a
     if abs(t - k * h) > eps:  # anchor off the grid (an input changed there)
         if (k + 1) * h <= t_b + eps:
-            _step(t, y_a, (k + 1) * h - t, (k + 1) * h, p, tq, sa, ca, y_b, w, True)
+            _step(t, y_a, (k + 1) * h - t, (k + 1) * h, p, tq, sa, ca, y_b, w, True, -1, k + 1, tab)
             _copy(y_b, y_a)
             k += 1
             t = k * h
             if _bad(y_a):
                 return t, DIVERGED
         else:
-            _step(t, y_a, t_b - t, t_b, p, tq, sa, ca, y_b, w, False)
+            _step(t, y_a, t_b - t, t_b, p, tq, sa, ca, y_b, w, False, -1, -1, tab)
             return t_a, DIVERGED if _bad(y_b) else OK
     else:
         t = k * h
     while (k + 1) * h <= t_b + eps:
-        _step(k * h, y_a, h, (k + 1) * h, p, tq, sa, ca, y_b, w, True)
+        _step(k * h, y_a, h, (k + 1) * h, p, tq, sa, ca, y_b, w, True, k, k + 1, tab)
         _copy(y_b, y_a)
         k += 1
         if _bad(y_a):
             return k * h, DIVERGED
     t = k * h
     if t_b - t > eps:
-        _step(t, y_a, t_b - t, t_b, p, tq, sa, ca, y_b, w, False)
+        _step(t, y_a, t_b - t, t_b, p, tq, sa, ca, y_b, w, False, -1, -1, tab)
     else:
         _copy(y_a, y_b)
     return t, DIVERGED if _bad(y_b) else OK
@@ -439,7 +460,7 @@ _O_DELTA, _O_MAX, _O_MIN = (OUTPUT_NAMES.index(n) for n in ("delta", "delta_max"
 
 
 @njit(cache=True)
-def advance_outputs(t_a, y_a, t_now, t_b, h, p, tq, y_b, w, out):
+def advance_outputs(t_a, y_a, t_now, t_b, h, p, tq, y_b, w, tab, out):
     """:func:`advance`, then the outputs at t_b into ``out`` (:func:`~gearbox_fmu.model.output_vector`)
     with δ max, δ min over [t_now, t_b], starting from δ in ``out`` (the outputs at t_now).
 
@@ -449,7 +470,7 @@ def advance_outputs(t_a, y_a, t_now, t_b, h, p, tq, y_b, w, out):
     w[_SC, 7] = d
     w[_SC, 8] = d
     w[_SC, 9] = t_now
-    t_a, status = advance(t_a, y_a, t_b, h, p, tq, y_b, w)
+    t_a, status = advance(t_a, y_a, t_b, h, p, tq, y_b, w, tab)
     if status == OK:
         output_vector(t_b, y_b, p, out)
         out[_O_MAX] = w[_SC, 7]
@@ -458,7 +479,7 @@ def advance_outputs(t_a, y_a, t_now, t_b, h, p, tq, y_b, w, out):
 
 
 @njit(cache=True)
-def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w):
+def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w, tab):
     """Integrate n_steps grid steps from grid time t0, recording the state at t_eval.
 
     ``t_eval`` (sorted, within [t0, t0 + n_steps h]) is filled into Y (len(t_eval) × 16).
@@ -474,7 +495,7 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w):
     k0 = math.floor(t0 / h + _SNAP)
     t = k0 * h
     while j < ne and t_eval[j] < t - eps:  # before the start: from t0 − h with y
-        _step(t - h, y, t_eval[j] - (t - h), t_eval[j], p, tq, sa, ca, ybuf, w, False)
+        _step(t - h, y, t_eval[j] - (t - h), t_eval[j], p, tq, sa, ca, ybuf, w, False, -1, -1, tab)
         _put(ybuf, Y, j)
         j += 1
     for i in range(n_steps + 1):
@@ -486,14 +507,58 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w):
             break
         t1 = (k0 + i + 1) * h
         while j < ne and t_eval[j] < t1 - eps:  # strictly inside the step: sub-step from t
-            _step(t, y, t_eval[j] - t, t_eval[j], p, tq, sa, ca, ybuf, w, False)
+            _step(t, y, t_eval[j] - t, t_eval[j], p, tq, sa, ca, ybuf, w, False, -1, -1, tab)
             _put(ybuf, Y, j)
             j += 1
-        ncross += _step(t, y, h, t1, p, tq, sa, ca, ynew, w, True)
+        ncross += _step(t, y, h, t1, p, tq, sa, ca, ynew, w, True, k0 + i, k0 + i + 1, tab)
         _copy(ynew, y)
         if _bad(y):
             return ncross, DIVERGED
     return ncross, OK
+
+
+_MAX_TABLE = 16384  # rows per kind of the grid table (P = q N, N steps per mesh period)
+_NO_TABLE = np.zeros((2, 0, 4))
+
+
+def forcing_table(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
+    """The time-only terms on the grid: (2, P, 4) rows [sin(ωd t + φd), sin(ωg t + φg), e, ė] at
+    t = j h (kind 0) and (j + ½) h (kind 1), j < P, P the period of all of them in steps.
+
+    The kernels then take these at grid steps instead of three libm calls per stage time
+    (:func:`_terms`); the torque amplitudes and means stay in ``tq``, so a change of those
+    needs no new table. An empty table (no common period within 64 mesh periods, or P >
+    16384) makes the kernels compute every term.
+    """
+    from .model import EM, ER, OMEGA1, PHIM, Z1
+
+    Tm = 2.0 * math.pi / (p[Z1] * p[OMEGA1])
+    N = round(Tm / h)
+    if N < 1 or abs(Tm / h - N) > 1e-9 * N:
+        return _NO_TABLE
+    q_ok = None
+    for q in range(1, 65):
+        cycles = [q * Tm * w / (2.0 * math.pi) for w in (tq[2], tq[6])]
+        if all(abs(c - round(c)) <= 1e-9 * max(1.0, abs(c)) for c in cycles):
+            q_ok = q
+            break
+    if q_ok is None or q_ok * N > _MAX_TABLE:
+        return _NO_TABLE
+    P = q_ok * N
+    tab = np.empty((2, P, 4))
+    wm = p[Z1] * p[OMEGA1]
+    for kind in (0, 1):
+        t = (np.arange(P) + 0.5 * kind) * h
+        tab[kind, :, 0] = np.sin(tq[2] * t + tq[3])
+        tab[kind, :, 1] = np.sin(tq[6] * t + tq[7])
+        if p[ER] == 0.0:
+            tab[kind, :, 2] = p[EM]
+            tab[kind, :, 3] = 0.0
+        else:
+            arg = wm * t + p[PHIM]
+            tab[kind, :, 2] = p[EM] + p[ER] * np.sin(arg)
+            tab[kind, :, 3] = p[ER] * wm * np.cos(arg)
+    return tab
 
 
 def work() -> np.ndarray:
@@ -539,6 +604,8 @@ class Stepper:
         self.y = self.y_a.copy()
         self._w = work()
         self._tq_seen: list[float] = list(self.tq)
+        self._tab_key: tuple | None = None
+        self._tab = _NO_TABLE
 
     def advance(self, t_end: float, tq: Sequence[float], out: np.ndarray | None = None) -> int:
         """Integrate from the current time to ``t_end`` under the torque law ``tq`` (8 values,
@@ -555,12 +622,15 @@ class Stepper:
                     self.y_a = self.y.copy()
                     self.t_a = self.t
                 self.tq = law
+        key = (self.h, self.tq[2], self.tq[3], self.tq[6], self.tq[7])
+        if key != self._tab_key:  # frequencies or phases changed (or the first step)
+            self._tab, self._tab_key = forcing_table(self.p, self.tq, self.h), key
         y_b = np.empty(NSTATE)
         if out is None:
-            t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w)
+            t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w, self._tab)
         else:
             t_a, status = advance_outputs(self.t_a, self.y_a, self.t, t_end, self.h, self.p, self.tq, y_b,
-                                          self._w, out)
+                                          self._w, self._tab, out)
         self.t_a = t_a
         self.y = y_b
         self.t = t_end
@@ -582,6 +652,7 @@ class Stepper:
         self.tq = np.array(s["tq"], float)
         self._tq_seen = list(self.tq)
         self.p = np.array(s["p"], float)
+        self._tab_key = None
 
 
 @dataclass
@@ -658,16 +729,17 @@ def solve(p, t_end: float, *, y0: np.ndarray | None = None, t_eval: np.ndarray |
     Y = np.full((len(t_all), NSTATE), np.nan)
     t_sorted = t_all[order]
     pk, law, w = pack(p), harmonic_torques(p) if tq is None else np.asarray(tq, float), work()
+    tab = forcing_table(pk, law, h)
     # two calls, split at the grid point that starts the transient's end, so that the δ
     # extremes cover [t_transient, t_end] only (the grid trajectory is the same as one call's)
     k_tr = min(int(math.floor(t_transient / h + _SNAP)), n_steps)
     j_tr = int(np.searchsorted(t_sorted, k_tr * h * (1 + 1e-15) + 1e-300, side="right")) if k_tr else 0
-    ncross, status = sample(0.0, y, h, k_tr, t_sorted[:j_tr], pk, law, Y[:j_tr], w) if k_tr else (0, OK)
+    ncross, status = sample(0.0, y, h, k_tr, t_sorted[:j_tr], pk, law, Y[:j_tr], w, tab) if k_tr else (0, OK)
     if status == OK:
         from .model import mesh
 
         reset_extrema(w, mesh(k_tr * h, y, pk)[0])
-        n2, status = sample(k_tr * h, y, h, n_steps - k_tr, t_sorted[j_tr:], pk, law, Y[j_tr:], w)
+        n2, status = sample(k_tr * h, y, h, n_steps - k_tr, t_sorted[j_tr:], pk, law, Y[j_tr:], w, tab)
         ncross += n2
     Yall = np.empty_like(Y)
     Yall[order] = Y

@@ -137,3 +137,41 @@ def test_divergence_is_reported() -> None:
     y0 = model.initial_state(p)
     y0[9] = 5e3  # 5 km/s lateral speed
     assert not solve(p, 0.01, y0=y0).success
+
+
+def test_forcing_table_equals_the_time_terms_on_the_grid() -> None:
+    """The grid table holds sin of both torque phases, e and ė at j h and (j + ½) h, periodic
+    in P steps: at grid points k h far from 0 it matches eq. (7)'s terms computed there."""
+    from gearbox_fmu.integrate import forcing_table
+    from gearbox_fmu.model import _forcing
+
+    p = Parameters(omega1=300.0, er=30e-6, phim=0.3, phid=0.2, phig=-0.4)
+    pk, tq = model.pack(p), model.harmonic_torques(p)
+    h = grid_step(p.Tm)
+    tab = forcing_table(pk, tq, h)
+    P = tab.shape[1]
+    assert P == round(p.T / h)  # one forcing period (z1 = z2)
+    for k in (0, 1, 7, P - 1, P, 12345, 987654):
+        for kind in (0, 1):
+            t = (k + 0.5 * kind) * h
+            Td, Tg, e, de = _forcing(t, pk, tq)
+            row = tab[kind, k % P]
+            assert abs(tq[0] + tq[1] * row[0] - Td) <= 1e-9 * abs(tq[1])
+            assert abs(tq[4] + tq[5] * row[1] - Tg) <= 1e-9 * abs(tq[5])
+            assert abs(row[2] - e) <= 1e-9 * p.er and abs(row[3] - de) <= 1e-9 * p.er * p.z1 * p.omega1
+    odd = tq.copy()
+    odd[2] = p.omega1 * math.sqrt(2)  # a drive frequency with no common period on the grid
+    assert forcing_table(pk, odd, h).shape[1] == 0
+    assert forcing_table(pk, tq, h * 1.0001).shape[1] == 0  # a step that does not divide Tm
+    # with or without the table: the same trajectory to rounding (30 periods, 500 r/min regime)
+    from gearbox_fmu.integrate import sample, work
+
+    n = 30 * P
+    ends = []
+    for table in (tab, np.zeros((2, 0, 4))):
+        y = model.initial_state(p)
+        _, status = sample(0.0, y, h, n, np.empty(0), pk, tq, np.empty((0, 16)), work(), table)
+        assert status == 0
+        ends.append(y)
+    scale = np.abs(ends[1]) + 1e-9
+    assert np.max(np.abs(ends[0] - ends[1]) / scale) < 1e-8

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gearbox_fmu.integrate import DIVERGED, H_MAX, Solution, grid_step, sample, solve, work
+from gearbox_fmu.integrate import DIVERGED, H_MAX, Solution, forcing_table, grid_step, sample, solve, work
 from gearbox_fmu.model import NSTATE, STATE_NAMES, delta, harmonic_torques, pack
 from gearbox_fmu.parameters import Parameters
 
@@ -66,6 +66,7 @@ class GearboxPeriodMap:
         self._pk = pack(self.p)
         self._tq = harmonic_torques(self.p) if self.tq is None else np.asarray(self.tq, float)
         self._w = work()
+        self._tab = forcing_table(self._pk, self._tq, self.h)
         self._Y = np.empty((0, NSTATE))
         self.norm_scale = state_scales(self.p)
         r = _rigid_vectors(self.p) / self.norm_scale
@@ -73,7 +74,8 @@ class GearboxPeriodMap:
 
     def __call__(self, y: np.ndarray) -> np.ndarray:
         y = np.array(y, float)
-        _, status = sample(0.0, y, self.h, self.n_steps, np.empty(0), self._pk, self._tq, self._Y, self._w)
+        _, status = sample(0.0, y, self.h, self.n_steps, np.empty(0), self._pk, self._tq, self._Y, self._w,
+                           self._tab)
         if status == DIVERGED:
             raise FloatingPointError("gearbox integration diverged within one period")
         return y
