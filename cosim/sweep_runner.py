@@ -95,19 +95,24 @@ def chunks(values: np.ndarray, n_chunks: int, branch: str, cost=None) -> list[np
 
 
 #: fixed cost of a point in internal-step equivalents: its ~1000 FMU communication steps (window,
-#: Poincaré instants) at ~20 µs each against ~0.45 µs per internal step (benchmarks/bench_sweep.py)
+#: Poincaré instants) at ~15 µs each against ~0.35 µs per internal step (benchmarks/bench_sweep.py)
 POINT_OVERHEAD_STEPS = 50_000
+#: extra work per step from impacts, times (steps per mesh period)⁻¹: up to two located crossings
+#: of ±b per mesh period, ~3 steps' work each (measured: +9 % per step at N = 53, +30 % at N = 18)
+CROSSING_STEPS = 6.0
 
 
 def point_cost(base: Parameters, control: str, st: Settings):
-    """Cost model of a sweep point for :func:`chunks`: its internal integration steps plus a
-    fixed overhead (:data:`POINT_OVERHEAD_STEPS`)."""
+    """Cost model of a sweep point for :func:`chunks`: its internal integration steps, weighted
+    for the impacts' crossings (:data:`CROSSING_STEPS` per mesh period), plus a fixed overhead
+    (:data:`POINT_OVERHEAD_STEPS`)."""
     from gearbox_fmu.integrate import grid_step
 
     def cost(value: float) -> float:
         p = point_params(base, control, value)
-        steps = periods(p, st.t_transient_cont, st)[1] * p.T / grid_step(p.Tm, st.h_max)
-        return steps + POINT_OVERHEAD_STEPS
+        h = grid_step(p.Tm, st.h_max)
+        steps = periods(p, st.t_transient_cont, st)[1] * p.T / h
+        return steps * (1.0 + CROSSING_STEPS * h / p.Tm) + POINT_OVERHEAD_STEPS
 
     return cost
 
