@@ -68,8 +68,8 @@ def numpy_rhs(p: Parameters, tq: np.ndarray):
         dd = (p.rb1 * V[3] - p.rb2 * V[6] + (V[1] - V[4] - r1 * s1 * dph1 + r2 * s2 * dph2) * sa
               + (V[2] - V[5] - r1 * c1 * dph1 - r2 * c2 * dph2) * ca - de)
         Fm = p.cm * dd + p.km * (d - p.b if d > p.b else (d + p.b if d < -p.b else 0.0))
-        Td = tq[0] + tq[1] * np.sin(w1 * t + tq[2])
-        Tg = tq[3] + tq[4] * np.sin(w2 * t + tq[5])
+        Td = tq[0] + tq[1] * np.sin(tq[2] * t + tq[3])  # the 8-entry torque law (gearbox_fmu.model)
+        Tg = tq[4] + tq[5] * np.sin(tq[6] * t + tq[7])
         Mq = M.copy()
         Mq[1, 3] = Mq[3, 1] = -m1 * r1 * s1
         Mq[2, 3] = Mq[3, 2] = -m1 * r1 * c1
