@@ -606,6 +606,7 @@ class Stepper:
         self._tq_seen: list[float] = list(self.tq)
         self._tab_key: tuple | None = None
         self._tab = _NO_TABLE
+        self._tab_builds = 0
 
     def advance(self, t_end: float, tq: Sequence[float], out: np.ndarray | None = None) -> int:
         """Integrate from the current time to ``t_end`` under the torque law ``tq`` (8 values,
@@ -624,7 +625,9 @@ class Stepper:
                 self.tq = law
         key = (self.h, self.tq[2], self.tq[3], self.tq[6], self.tq[7])
         if key != self._tab_key:  # frequencies or phases changed (or the first step)
-            self._tab, self._tab_key = forcing_table(self.p, self.tq, self.h), key
+            self._tab_builds += 1  # a driver that keeps changing them gets computed terms instead
+            table = forcing_table(self.p, self.tq, self.h) if self._tab_builds <= 8 else _NO_TABLE
+            self._tab, self._tab_key = table, key
         y_b = np.empty(NSTATE)
         if out is None:
             t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w, self._tab)
@@ -643,7 +646,8 @@ class Stepper:
     def get_state(self) -> dict:
         """A copy of everything the stepper carries."""
         return {"h": self.h, "t": self.t, "y": self.y.copy(), "t_a": self.t_a,
-                "y_a": self.y_a.copy(), "tq": self.tq.copy(), "p": self.p.copy()}
+                "y_a": self.y_a.copy(), "tq": self.tq.copy(), "p": self.p.copy(),
+                "tab_builds": self._tab_builds}
 
     def set_state(self, s: dict) -> None:
         self.h, self.t, self.t_a = float(s["h"]), float(s["t"]), float(s["t_a"])
@@ -653,6 +657,8 @@ class Stepper:
         self._tq_seen = list(self.tq)
         self.p = np.array(s["p"], float)
         self._tab_key = None
+        # the table is rebuilt (same content) unless the original had given tables up already
+        self._tab_builds = max(int(s.get("tab_builds", 0)) - 1, 0)
 
 
 @dataclass

@@ -175,3 +175,19 @@ def test_forcing_table_equals_the_time_terms_on_the_grid() -> None:
         ends.append(y)
     scale = np.abs(ends[1]) + 1e-9
     assert np.max(np.abs(ends[0] - ends[1]) / scale) < 1e-8
+
+
+def test_stepper_stops_rebuilding_tables_for_a_driver_that_keeps_changing_frequency() -> None:
+    """A torque frequency that changes at every step: after 8 tables the stepper computes the
+    terms (no table per step); the trajectory stays the one of the computed terms to rounding."""
+    p = Parameters()
+    h = grid_step(p.Tm)
+    st = Stepper(model.pack(p), h, 0.0, model.initial_state(p))
+    for k in range(12):  # harmonics m ω1 of the drive speed: each has a table on the grid
+        tq = [400.0, 300.0, p.omega1 * (k + 1), 0.0, 400.0, 0.0, 0.0, 0.0]
+        assert st.advance((k + 1) * 10 * h, tq) == 0
+        assert (st._tab.shape[1] > 0) == (k < 8), k
+    state = st.get_state()
+    st2 = Stepper(model.pack(p), h, 0.0, model.initial_state(p))
+    st2.set_state(state)
+    assert st2.advance(st.t + 10 * h, tq) == 0 and st2._tab.shape[1] == 0  # restored: still none
