@@ -170,6 +170,7 @@ def figure(ds, b: float, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .plots import save_png
     from .sources import RPM
 
     t = ds["time"].values
@@ -190,12 +191,7 @@ def figure(ds, b: float, path: str | Path) -> Path:
     ax[3].set_ylabel("mesh force Fm [kN]")
     ax[3].set_xlabel("time t [s]")
     fig.suptitle(f"co-simulation: {ds.attrs.get('components', '')}", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -183,6 +183,8 @@ def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .plots import save_png
+
     fig, axs = plt.subplots(1, 2, figsize=(13, 4.8))
     class_map(ds, "motion", axs[0], x, y)
     class_map(ds, "impact", axs[1], x, y)
@@ -192,9 +194,4 @@ def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) 
         f"{ds.attrs.get('settings.n_poincare')} Poincaré periods",
         fontsize=9,
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)

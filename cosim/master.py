@@ -821,19 +821,20 @@ class _Loop:
 
     def _static_inputs(self, s: dict, TY: np.ndarray | None, TM: np.ndarray | None) -> bool:
         """True when every input of ``s`` comes from a tabled source output that is the same at
-        every communication point and midpoint of the run (FMI inputs keep their values)."""
+        every communication point and midpoint of the run (FMI inputs keep their values).
+
+        The tabled outputs' grid block (``ty``, rows of TY) and midpoint block (``tm``, rows of
+        TM, midpoint mode only) have the same column order."""
         if not s["ins"]:
             return False
+        tables = [T for T in (TY, TM) if T is not None]
         for _uj, yi, _wa, _wb in s["plan"]:
-            if TY is not None and self.ty.start <= yi < self.ty.stop:
-                col = TY[:, yi - self.ty.start]
-                other = TM[:, yi - self.ty.start] if TM is not None and TM.shape[1] == TY.shape[1] else col
-            elif TM is not None and self.tm.start <= yi < self.tm.stop:
-                col = TM[:, yi - self.tm.start]
-                other = TY[:, yi - self.tm.start] if TY is not None and TY.shape[1] == TM.shape[1] else col
-            else:
+            block = next((b for b in (self.ty, self.tm) if b.start <= yi < b.stop), None)
+            if block is None:
                 return False
-            if not (np.all(col == col[0]) and np.all(other == col[0])):
+            j = yi - block.start
+            v = tables[0][0, j]
+            if not all(np.all(T[:, j] == v) for T in tables):
                 return False
         return True
 

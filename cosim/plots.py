@@ -5,10 +5,24 @@ every axis with its unit; each returns the Axes it drew on (a new figure when ``
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 __all__ = ["spectrum", "waterfall", "bifurcation_diagram", "phase_portrait", "delta_band", "mesh_force",
-           "lyapunov_convergence", "DISPLAY"]
+           "lyapunov_convergence", "save_png", "DISPLAY"]
+
+
+def save_png(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Lay out ``fig``, write it as a PNG (parent folders made) and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
 
 # display conversions: SI unit -> (display unit, factor)
 DISPLAY = {"m": ("µm", 1e6), "N": ("kN", 1e-3), "m/s": ("mm/s", 1e3), "rad": ("mrad", 1e3),

@@ -400,7 +400,9 @@ def wind_gearbox_generator_ssp(
         ("gearbox.omega_g", "generator.omega_g"),
         ("gearbox.omega_d", "wind.omega_d"),
     ]
-    free = [f"gearbox.T{s}_{part}" for s in "dg" for part in ("amp", "omega", "phase")]  # held torques
+    from .torques import harmonic_inputs
+
+    free = harmonic_inputs("gearbox.Td") + harmonic_inputs("gearbox.Tg")  # held torques
     return write_ssp(path, comps, conns, name="WindGearboxGenerator", free=free)
 
 

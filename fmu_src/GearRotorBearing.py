@@ -3,6 +3,7 @@
 All physics lives in the ``gearbox_fmu`` library, shipped in this FMU's resources.
 """
 
+import operator
 import os
 import sys
 
@@ -35,8 +36,7 @@ def _load_library():
 
 
 lib = _load_library()
-# do_step reads the torque inputs by attribute, in the library's order
-assert lib.TORQUE_INPUTS == ("Td", "Td_amp", "Td_omega", "Td_phase", "Tg", "Tg_amp", "Tg_omega", "Tg_phase")
+_torque_inputs = operator.attrgetter(*lib.TORQUE_INPUTS)  # do_step's inputs, in the session's order
 
 # pythonfmu 0.7.0 (Linux) keeps a static std::shared_ptr<PyState>, set at the first
 # instantiation. Its binary has STB_GNU_UNIQUE symbols, so dlclose never unloads it, and at
@@ -196,8 +196,7 @@ class GearRotorBearing(Fmi2Slave):
             self.log(self._error or "the model was not initialised", Fmi2Status.error)
             return False
         try:
-            self._session.step(current_time, step_size, [self.Td, self.Td_amp, self.Td_omega, self.Td_phase,
-                                                         self.Tg, self.Tg_amp, self.Tg_omega, self.Tg_phase])
+            self._session.step(current_time, step_size, _torque_inputs(self))
         except lib.StepError as exc:
             self.log(str(exc), Fmi2Status.error)
             return False

@@ -32,10 +32,14 @@ from numba import njit
 
 from .model import (
     ALPHA,
+    EM,
+    ER,
     NSTATE,
     OMEGA1,
     OMEGA2,
     OUTPUT_NAMES,
+    PHIM,
+    Z1,
     B,
     _forcing,
     _mesh_core,
@@ -150,7 +154,6 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
 
     The stages' sin, cos of φ1, φ2 are those turned by the stage's angle increment
     (c s (ω + θ̇) of the stage's slope): one libm call per angle and step instead of four.
-    Returns ``f1``.
     """
     w1 = p[OMEGA1]
     w2 = p[OMEGA2]
@@ -173,7 +176,6 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
     _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K4, s1, c1, s2, c2)
     for i in range(NSTATE):
         w[iout, i] = w[iy, i] + s / 6.0 * (w[ik1, i] + 2.0 * w[_K2, i] + 2.0 * w[_K3, i] + w[_K4, i])
-    return f1
 
 
 @njit(cache=True, error_model="numpy")
@@ -331,9 +333,9 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep, k0, k1, tab):
         S1, C1, S2, C2 = _trig(t, w, _Y0, p)
         d0, dd0 = _rhs_sc(w, _Y0, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
     f1 = _terms(t1, k1, 0, p, tq, tab)
-    f = _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2,
-             _terms(t + 0.5 * s, k0, 1, p, tq, tab), f1)
-    d1, dd1 = _end(t1, p, sa, ca, f, keep, w)
+    fm = _terms(t + 0.5 * s, k0, 1, p, tq, tab)
+    _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2, fm, f1)
+    d1, dd1 = _end(t1, p, sa, ca, f1, keep, w)
     best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, s)
     n = 0
     seg = s  # size of the segment that (d0, dd0) starts
@@ -346,9 +348,10 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep, k0, k1, tab):
             # Newton on the RK4 sub-step size (w[ik1] = F(tc, w[_YC]))
             sub = best
             for _ in range(6):
-                f = _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
-                         _forcing(tc + 0.5 * sub, p, tq), _forcing(tc + sub, p, tq))
-                dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, f[2], f[3])
+                fe = _forcing(tc + sub, p, tq)
+                _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
+                     _forcing(tc + 0.5 * sub, p, tq), fe)
+                dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, fe[2], fe[3])
                 g = dg - best_c
                 if abs(g) <= tol or ddg == 0.0:
                     break
@@ -379,13 +382,13 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep, k0, k1, tab):
                 for i in range(NSTATE):
                     out[i] = w[_YC, i]
                 return n
-            f = _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2,
-                     _forcing(tc + 0.5 * rem, p, tq), f1)
+            fm = _forcing(tc + 0.5 * rem, p, tq)
+            _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2, fm, f1)
             if n >= _MAX_CROSSINGS:
                 keep = False
-                d1, dd1 = _end(t1, p, sa, ca, f, False, w)
+                d1, dd1 = _end(t1, p, sa, ca, f1, False, w)
                 break
-            d1, dd1 = _end(t1, p, sa, ca, f, keep, w)
+            d1, dd1 = _end(t1, p, sa, ca, f1, keep, w)
             best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, rem)
             if best < 0:
                 break
@@ -530,8 +533,6 @@ def forcing_table(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
     needs no new table. An empty table (no common period within 64 mesh periods, or P >
     16384) makes the kernels compute every term.
     """
-    from .model import EM, ER, OMEGA1, PHIM, Z1
-
     Tm = 2.0 * math.pi / (p[Z1] * p[OMEGA1])
     N = round(Tm / h)
     if N < 1 or abs(Tm / h - N) > 1e-9 * N:
@@ -603,7 +604,7 @@ class Stepper:
         self.y_a = np.array(self.y, float)
         self.y = self.y_a.copy()
         self._w = work()
-        self._tq_seen: list[float] = list(self.tq)
+        self._tq_seen: tuple | None = None  # the law of the last advance (None: check it afresh)
         self._tab_key: tuple | None = None
         self._tab = _NO_TABLE
         self._tab_builds = 0
@@ -613,21 +614,9 @@ class Stepper:
         see :mod:`gearbox_fmu.model`). Returns a status. With ``out`` (the outputs at the current
         time, len(OUTPUT_NAMES)), the outputs at ``t_end`` are written there, δ max and δ min over
         the internal steps that cover the interval included (:func:`advance_outputs`)."""
-        if not isinstance(tq, list):
-            tq = [float(v) for v in tq]
-        if tq != self._tq_seen:  # (a list compare: cheaper than an array one)
-            self._tq_seen = list(tq)
-            law = np.array(tq, float)
-            if not np.array_equal(law, self.tq):
-                if self.t > self.t_a:  # switch exactly at the current time
-                    self.y_a = self.y.copy()
-                    self.t_a = self.t
-                self.tq = law
-        key = (self.h, self.tq[2], self.tq[3], self.tq[6], self.tq[7])
-        if key != self._tab_key:  # frequencies or phases changed (or the first step)
-            self._tab_builds += 1  # a driver that keeps changing them gets computed terms instead
-            table = forcing_table(self.p, self.tq, self.h) if self._tab_builds <= 8 else _NO_TABLE
-            self._tab, self._tab_key = table, key
+        tq = tuple(tq)
+        if tq != self._tq_seen:  # (a tuple compare: the per-step cost when nothing changed)
+            self._switch(tq)
         y_b = np.empty(NSTATE)
         if out is None:
             t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w, self._tab)
@@ -639,9 +628,20 @@ class Stepper:
         self.t = t_end
         return status
 
-    def extrema(self) -> tuple[float, float]:
-        """δ max, δ min over the last :meth:`advance` (widened from its start value with ``out``)."""
-        return extrema(self._w)
+    def _switch(self, tq: tuple) -> None:
+        """A new torque law from the current time on; the grid table for its frequencies and phases."""
+        self._tq_seen = tq
+        law = np.array(tq, float)
+        if not np.array_equal(law, self.tq):
+            if self.t > self.t_a:  # switch exactly at the current time
+                self.y_a = self.y.copy()
+                self.t_a = self.t
+            self.tq = law
+        key = (self.tq[2], self.tq[3], self.tq[6], self.tq[7])
+        if key != self._tab_key:
+            self._tab_builds += 1  # a driver that keeps changing them gets computed terms instead
+            self._tab = forcing_table(self.p, self.tq, self.h) if self._tab_builds <= 8 else _NO_TABLE
+            self._tab_key = key
 
     def get_state(self) -> dict:
         """A copy of everything the stepper carries."""
@@ -654,9 +654,8 @@ class Stepper:
         self.y = np.array(s["y"], float)
         self.y_a = np.array(s["y_a"], float)
         self.tq = np.array(s["tq"], float)
-        self._tq_seen = list(self.tq)
         self.p = np.array(s["p"], float)
-        self._tab_key = None
+        self._tq_seen = self._tab_key = None
         # the table is rebuilt (same content) unless the original had given tables up already
         self._tab_builds = max(int(s.get("tab_builds", 0)) - 1, 0)
 

@@ -53,12 +53,6 @@ def constant_torques(Td: float, Tg: float) -> np.ndarray:
     return np.array([Td, 0.0, 0.0, 0.0, Tg, 0.0, 0.0, 0.0])
 
 
-def torque_law(Td: float, Td_amp: float, Td_omega: float, Td_phase: float,
-               Tg: float, Tg_amp: float, Tg_omega: float, Tg_phase: float) -> np.ndarray:
-    """Torque law ``tq`` of a held part plus a harmonic part per torque (an FMU's inputs)."""
-    return np.array([Td, Td_amp, Td_omega, Td_phase, Tg, Tg_amp, Tg_omega, Tg_phase], float)
-
-
 @njit(cache=True, inline="always")
 def backlash(delta: float, b: float) -> float:
     """Backlash function f(δ), eq. (6)."""
