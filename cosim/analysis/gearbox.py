@@ -10,87 +10,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gearbox_fmu.integrate import DIVERGED, H_MAX, Solution, forcing_table, grid_step, sample, solve, work
-from gearbox_fmu.model import NSTATE, STATE_NAMES, delta, harmonic_torques, pack
-from gearbox_fmu.parameters import Parameters
+from gearbox_fmu import H_MAX, Parameters, Solution, period_map, solve, state_scales
+from gearbox_fmu.model import STATE_NAMES, STATE_UNITS, delta
 
 from .chaos import Lyapunov, largest_lyapunov
 from .impact import Impact, impact_class
 from .motion import MotionIndicators, classify_motion
 from .spectra import Spectrum, amplitude_spectrum
 
-__all__ = ["state_scales", "GearboxPeriodMap", "gearbox_period_map", "observables", "OBSERVABLE_NAMES",
+__all__ = ["state_scales", "gearbox_period_map", "observables", "OBSERVABLE_NAMES",
            "GearboxPoint", "analyse_gearbox"]
-
-_ANGLES = [STATE_NAMES.index(n) for n in ("theta_d", "theta_1", "theta_2", "theta_g")]
 
 
 def _length(p: Parameters) -> float:
     return p.b if p.b > 0 else 1e-5
 
 
-def state_scales(p: Parameters) -> np.ndarray:
-    """Scales of the 16 states for norms: b [m] for displacements, b/rb [rad] for angles,
-    and ω_m times those for the rates [m/s, rad/s] (a unit deviation is one backlash)."""
-    L = _length(p)
-    pos = np.array([L / p.rb1, L, L, L / p.rb1, L, L, L / p.rb2, L / p.rb2])
-    return np.concatenate([pos, pos * p.omegam])
-
-
-def _rigid_vectors(p: Parameters) -> np.ndarray:
-    """Free rotation (θd = θ1 = ψ, θ2 = θg = ψ rb1/rb2) in angle and in rate, 2 × 16."""
-    r = np.zeros((2, NSTATE))
-    n = p.rb1 / p.rb2
-    r[0, _ANGLES] = [1.0, 1.0, n, n]
-    r[1, [i + 8 for i in _ANGLES]] = [1.0, 1.0, n, n]
-    return r
-
-
-@dataclass
-class GearboxPeriodMap:
-    """y(kT) ↦ y((k+1)T) for the gearbox under the eq. (7) torques; pass it to largest_lyapunov.
-
-    The forcing (ω1, ω2, ωm) has the same phase at every multiple of T, so each period starts
-    at t = 0 exactly. ``project`` removes the free-rotation directions (angle and rate, a neutral
-    direction with zero exponent and linear growth) from a scaled separation.
-    """
-
-    p: Parameters
-    h_max: float = H_MAX
-    tq: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        self.T = self.p.T
-        self.h = grid_step(self.p.Tm, self.h_max)
-        self.n_steps = int(round(self.T / self.h))
-        self._pk = pack(self.p)
-        self._tq = harmonic_torques(self.p) if self.tq is None else np.asarray(self.tq, float)
-        self._w = work()
-        self._tab = forcing_table(self._pk, self._tq, self.h)
-        self._Y = np.empty((0, NSTATE))
-        self.norm_scale = state_scales(self.p)
-        r = _rigid_vectors(self.p) / self.norm_scale
-        self._Q, _ = np.linalg.qr(r.T)  # orthonormal basis (16 × 2) in scaled coordinates
-
-    def __call__(self, y: np.ndarray) -> np.ndarray:
-        y = np.array(y, float)
-        _, status = sample(0.0, y, self.h, self.n_steps, np.empty(0), self._pk, self._tq, self._Y, self._w,
-                           self._tab)
-        if status == DIVERGED:
-            raise FloatingPointError("gearbox integration diverged within one period")
-        return y
-
-    def project(self, s: np.ndarray) -> np.ndarray:
-        """Scaled separation without its free-rotation components."""
-        return s - self._Q @ (self._Q.T @ s)
-
-
-def gearbox_period_map(params: Parameters, h_max: float = H_MAX,
-                       tq: np.ndarray | None = None) -> GearboxPeriodMap:
-    """The gearbox's period-T map (see :class:`GearboxPeriodMap`). Its exponent from
-    ``largest_lyapunov(m, y0, n, norm_scale=m.norm_scale, project=m.project, period=m.T)`` is
-    per second (the sum of logarithms divided by n·T)."""
-    return GearboxPeriodMap(params, h_max, tq)
+gearbox_period_map = period_map  # the library's period map (gearbox_fmu.period_map)
 
 
 OBSERVABLE_NAMES = ("delta", "delta_dot", "x1", "y1", "x2", "y2", "x1_dot", "y1_dot", "x2_dot", "y2_dot",
@@ -133,8 +69,6 @@ class GearboxPoint:
         elif name == "Fm":
             x, unit = s.Fm(), "N"
         else:
-            from gearbox_fmu.model import STATE_UNITS
-
             x, unit = s[name], STATE_UNITS[STATE_NAMES.index(name)]
         return amplitude_spectrum(x, float(s.t[1] - s.t[0]), f_r=p.omega1 / (2 * math.pi), z1=p.z1,
                                   unit=unit, name=name)
