@@ -397,11 +397,14 @@ class Loop:
         for s in steppers:  # inputs fed only by constant tabled outputs: set once, at the first step
             s.static_in = s.fmu and not zero_first and self._static_inputs(s, TY, TM)
         fmu_time = io_time = 0.0
+        changed = False  # the weights hold the ratio of a real step change (not a float's spacing)
         wall0 = perf()
         for k in range(n):
             t, H = times[k], Hs[k]
-            if k and H != Hs[k - 1]:  # a new step size (schedule): the extrapolations follow
-                self._rescale(H / Hs[k - 1])
+            if k and (H != Hs[k - 1] or changed):  # a new step size: the extrapolations follow
+                ratio = H / Hs[k - 1]
+                self._rescale(ratio)
+                changed = abs(ratio - 1.0) > 1e-9
             if TM is not None:  # tabled sources at this step's midpoint
                 Z[tm] = TM[k]
             if TY is not None and not jacobi:  # Gauss-Seidel: they are upstream, already at t_{k+1}

@@ -16,6 +16,12 @@ import math
 import sys
 from pathlib import Path
 
+#: ``gearbox-cosim --help``: plain text (the module docstring above is reST, for the API docs)
+DESCRIPTION = (
+    "Co-simulation harness of the spur gear-rotor-bearing gearbox FMU: run one co-simulation "
+    "with drive and load torque sources, reproduce the paper's studies, sweep parameters. "
+    "Speeds in r/min (--rpm) or rad/s (--omega); SI units everywhere else."
+)
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_FMU = ROOT / "build" / "GearRotorBearing.fmu"
 LOADS = {"harmonic": 0, "region2": 1, "slip": 2}
@@ -225,7 +231,7 @@ def _optional(name: str):
 
 
 def parser() -> tuple[argparse.ArgumentParser, dict]:
-    ap = argparse.ArgumentParser(prog="gearbox-cosim", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="gearbox-cosim", description=DESCRIPTION)
     sub = ap.add_subparsers(dest="command", required=True)
     add_run_parser(sub)
     extra = {}

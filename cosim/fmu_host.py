@@ -129,7 +129,7 @@ class FMUHost:
         self._raw = self.fmu._functions  # fmpy internal: the bare ctypes functions (see the module doc)
         self._inst = self.fmu.component
         self.initialised = False
-        self._freed = False
+        self._terminated = self._freed = False
 
     # ---------------------------------------------------------------- messages, statuses
     def last_message(self) -> str:
@@ -209,12 +209,18 @@ class FMUHost:
         """fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint=True); the FMI status."""
         return self._raw["fmi2DoStep"](self._inst, t, h, 1)
 
+    def terminate(self) -> int:
+        status = self._raw["fmi2Terminate"](self._inst)
+        self._terminated = True
+        return status
+
     def start(self, t0: float, values: Mapping[str, Any] | None = None) -> None:
         """(fmi2Reset if started before,) set up at ``t0``, set ``values``, initialise; raises
         :class:`CosimError` on a failed call."""
         if self.initialised:
             self.check(self.reset(), "fmi2Reset", t0)
         self.messages.clear()
+        self._terminated = False
         self.check(self.setup(t0), "fmi2SetupExperiment", t0)
         self.set(t0, **(values or {}))
         self.check(self.enter_initialization(), "fmi2EnterInitializationMode", t0)
@@ -227,8 +233,8 @@ class FMUHost:
             return
         self._freed = True
         try:
-            if self.initialised:
-                self._raw["fmi2Terminate"](self._inst)
+            if self.initialised and not self._terminated:
+                self.terminate()
             self.fmu.freeInstance()
         finally:
             if self._owns_dir:

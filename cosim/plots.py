@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis.section import poincare_section
+
 __all__ = ["spectrum", "waterfall", "bifurcation_diagram", "phase_portrait", "delta_band", "mesh_force",
            "lyapunov_convergence", "save_png", "DISPLAY"]
 
@@ -186,8 +188,6 @@ def phase_portrait(t: np.ndarray, x: np.ndarray, v: np.ndarray, ax=None, name: s
     t, x, v = (np.asarray(a, float) for a in (t, x, v))
     ax.plot(x * k, v * kv, lw=0.4)
     if T is not None:
-        from .analysis.poincare import poincare_section
-
         _, P = poincare_section(t, np.column_stack([x, v]), T, t_transient)
         ax.plot(P[:, 0] * k, P[:, 1] * kv, "r.", ms=3, label="Poincaré section")
         ax.legend(fontsize=8)

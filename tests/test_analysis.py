@@ -276,15 +276,28 @@ def test_gearbox_period_map_matches_solve():
 
 
 def test_gearbox_500rpm_through_the_library(capsys):
+    """The expected answer from the library's trajectory by the definitions, not by the analysis:
+    period 1 when every Poincaré point repeats the previous one (bearing displacements and speeds,
+    to 1e-4 of their range), permanent contact (class II) when δ > b throughout (eq. 4)."""
     from cosim.analysis.gearbox import analyse_gearbox
+    from gearbox_fmu.integrate import solve
+    from gearbox_fmu.model import STATE_NAMES, delta
     from gearbox_fmu.parameters import RPM, Parameters
 
-    g = analyse_gearbox(Parameters(omega1=500 * RPM), t_transient=3.0, n_periods=100, lle_periods=20)
+    p = Parameters(omega1=500 * RPM)
+    ref = solve(p, 3.0 + 100 * p.T, t_transient=3.0)
+    cols = [STATE_NAMES.index(n) for n in ("x1", "y1", "x2", "y2", "x1_dot", "y1_dot", "x2_dot", "y2_dot")]
+    P, size = ref.yP[:, cols], np.ptp(ref.y[:, cols], axis=0)
+    assert np.max(np.abs(P[-50:] - P[-51:-1]) / size) < 1e-4  # period 1
+    d, _ = delta(p, ref.t, ref.y)
+    assert d.min() > p.b  # permanent contact on the drive flank
+
+    g = analyse_gearbox(p, t_transient=3.0, n_periods=100, lle_periods=20)
     m = g.motion
     with capsys.disabled():
         print("\n" + g.summary())
-    assert m.cls == "quasi-periodic" or m.cls == "chaotic" or (m.cls.endswith("T") and m.n >= 1)
-    assert all(math.isfinite(v) for v in (m.lle, m.lle_per_period, m.k01, m.d2))
-    assert np.all(np.isfinite(m.tol_abs))
-    assert g.impact.paper in ("I", "II", "III")
-    assert g.impact.delta_min < g.impact.delta_max
+    assert (m.cls, m.n, m.n_clusters) == ("1T", 1, 1)
+    assert m.lle < 0 and m.lle_per_period == pytest.approx(m.lle * p.T, rel=1e-12)  # a stable orbit
+    assert (g.impact.paper, g.impact.contact) == ("II", "permanent contact")
+    assert g.impact.delta_min == pytest.approx(d.min(), rel=1e-3)  # extremes between samples too
+    assert g.impact.delta_max == pytest.approx(d.max(), rel=1e-3)

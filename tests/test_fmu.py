@@ -208,9 +208,8 @@ def test_simulate_fmu_matches_fmu2slave(fmu_path):
 # ---------------------------------------------------------------- the lasting numba cache
 _FRESH_PROCESS = textwrap.dedent("""
     import json, sys, time
-    import scipy.linalg  # noqa: F401  (pythonfmu heap workaround)
     sys.path.insert(0, {tests!r})
-    from fmu_host import Host
+    from fmu_host import Host  # (through cosim: loads scipy.linalg first, see cosim/__init__.py)
     t0 = time.perf_counter()
     host = Host({fmu!r})
     t1 = time.perf_counter()

@@ -118,9 +118,8 @@ def test_without_logging_the_status_still_tells(fmu_path):
 
 _SCRIPT = textwrap.dedent("""
     import math, sys
-    import scipy.linalg  # noqa: F401  (pythonfmu heap workaround)
     sys.path.insert(0, {tests!r})
-    from fmu_host import Host
+    from fmu_host import Host  # (through cosim: loads scipy.linalg first, see cosim/__init__.py)
     statuses = []
     for params, inputs, h in [({{"km": -1.0}}, {{}}, 1e-3), ({{}}, {{"Td": math.nan}}, 1e-3),
                               ({{}}, {{}}, -1.0), ({{}}, {{"Td": 1e9}}, 1e-3)]:

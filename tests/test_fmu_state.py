@@ -8,7 +8,6 @@ from __future__ import annotations
 import gc
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,15 +194,23 @@ def test_instantiate_free_cycles_do_not_leak(fmu_path):
 
 
 _NO_PRELOAD = """
-import sys
-sys.path.insert(0, {tests!r})
-from fmu_host import Host  # fmpy and numpy only: scipy is first loaded by the FMU
-assert "scipy.linalg" not in sys.modules
+import shutil, sys
+from fmpy import extract, read_model_description  # fmpy only (not the harness, which loads scipy)
+from fmpy.fmi2 import FMU2Slave
+assert "scipy.linalg" not in sys.modules  # scipy is first loaded by the FMU
+md, d = read_model_description({fmu!r}), extract({fmu!r})
 for k in range(3):
-    host = Host({fmu!r}, f"g{{k}}").init()
-    for _ in range(5):
-        assert host.step(1e-3) == 0
-    host.free()
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=f"g{{k}}")
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    for j in range(5):
+        f.doStep(j * 1e-3, 1e-3)
+    f.terminate()
+    f.freeInstance()
+shutil.rmtree(d)
 print("done")
 """
 
@@ -215,7 +222,7 @@ def test_a_host_that_did_not_load_scipy_exits_cleanly(fmu_path):
     list") in 1 of 8 to 12 of 16 runs here, depending on load: a smoke check, the
     deterministic evidence was valgrind's.
     """
-    code = _NO_PRELOAD.format(tests=str(Path(__file__).parent), fmu=str(fmu_path))
+    code = _NO_PRELOAD.format(fmu=str(fmu_path))
     for _ in range(2):
         run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
         assert run.returncode == 0 and run.stdout.strip() == "done", (run.returncode, run.stderr[-2000:])

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,7 +128,8 @@ def test_dataset_names_units_attrs_and_netcdf_roundtrip(fmu_path, tmp_path):
     assert ds.attrs["order"] == "gauss-seidel" and ds.attrs["step"] == 1e-4
     assert ds.attrs["param.gearbox.omega1"] == pytest.approx(W1)
     assert ds.attrs["param.drive.Tr"] == 300.0
-    assert ds.attrs["version"]
+    with open(Path(__file__).resolve().parent.parent / "pyproject.toml", "rb") as f:
+        assert ds.attrs["version"] == tomllib.load(f)["project"]["version"]  # the installed project's
     # the drive source's recorded values are the law at the communication points
     assert np.allclose(ds["drive.T"].values, 400 + 300 * np.sin(W1 * ds["time"].values), rtol=0, atol=1e-9)
     path = save(ds, tmp_path / "r.nc")
@@ -174,6 +177,51 @@ def test_jacobi_and_gauss_seidel_converge_to_each_other(fmu_path):
         diffs.append(d)
     assert diffs[0] > 0
     assert diffs[1] < 0.7 * diffs[0] and diffs[2] < 0.7 * diffs[1], diffs
+
+
+SCHEDULE = [(0.002, 1e-4), (0.004, 2e-4), (0.005, 5e-5), (0.006, 5e-5)]  # s: steps that change
+
+
+@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("inputs", ["hold", "midpoint"])
+def test_held_inputs_follow_the_estimation_rules(fmu_path, order, inputs):
+    """Every recorded input against the rule of cosim.algorithm, from the recorded outputs.
+
+    With r_k = H_k / H_{k-1}: an FMU input fed by a source that steps after it holds y_k
+    ("hold") or y_k + r_k (y_k - y_{k-1}) / 2 ("midpoint": the estimate at t_k + H_k/2); a source
+    input fed by an FMU that stepped before it (Gauss-Seidel) takes y_{k+1}, else y_k ("hold") or
+    y_k + r_k (y_k - y_{k-1}) (its estimate at t_{k+1}); a tabled source reaches the FMU at the
+    step's midpoint ("midpoint"), at t_{k+1} (Gauss-Seidel hold) or t_k (Jacobi hold)."""
+    with generator_master(fmu_path, 1e-4, order, inputs=inputs) as m:
+        m.record("gearbox", ["Td", "Tg", "omega_g"])
+        m.record("gen", ["Tg", "omega_g"])
+        m.reset(params={"drive": {"Tr": 60.0}})
+        r = m.run(SCHEDULE[-1][0], schedule=SCHEDULE, as_dataset=False)
+    t = r["time"]
+    H = np.diff(t)
+    assert H[19] == pytest.approx(1e-4) and H[20] == pytest.approx(2e-4) and H[30] == pytest.approx(5e-5)
+    k = np.arange(len(H))
+    ratio = np.r_[1.0, H[1:] / H[:-1]]
+
+    def extrapolated(y, c):  # y_k + c r_k (y_k - y_{k-1}), y_{-1} = y_0
+        prev = np.r_[y[0], y[:-2]]
+        return y[:-1] + c * ratio * (y[:-1] - prev)
+
+    gen_Tg, og = r["gen.Tg"], r["gearbox.omega_g"]
+    mid = inputs == "midpoint"
+    want_Tg = extrapolated(gen_Tg, 0.5) if mid else gen_Tg[:-1]
+    if order == "gauss-seidel":
+        want_og = og[1:]
+    else:
+        want_og = extrapolated(og, 1.0) if mid else og[:-1]
+    law = (lambda s: 450.0 + 60.0 * np.sin(W1 * s))
+    tk = t[:-1] + 0.5 * H if mid else (t[1:] if order == "gauss-seidel" else t[:-1])
+    np.testing.assert_allclose(r["gearbox.Tg"][k + 1], want_Tg, rtol=1e-13, atol=1e-9)
+    np.testing.assert_allclose(r["gen.omega_g"][k + 1], want_og, rtol=1e-13)
+    np.testing.assert_allclose(r["gearbox.Td"][k + 1], law(tk), rtol=0, atol=1e-9)
+    # at t_0 every recorded input is its source's initial value
+    assert (r["gearbox.Tg"][0], r["gen.omega_g"][0]) == (gen_Tg[0], og[0])
+    assert np.ptp(gen_Tg) > 1.0  # the generator torque does change (the rules are tested)
 
 
 def test_gauss_seidel_order_is_topological_with_loops_broken_in_declared_order(fmu_path):

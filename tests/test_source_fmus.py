@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -10,12 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi2 import FMU2Slave
+from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-import cosim  # noqa: F401  (imports scipy.linalg before any FMU: pythonfmu heap issue)
 from cosim.build_sources import NAMES, build_sources
+from cosim.fmu_host import FMUHost
 from cosim.sources import SOURCES
 
 
@@ -26,34 +24,25 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 class Slave:
-    """A started FMU2Slave with variables by name."""
+    """A started source FMU (the harness's FMU host), start values set in initialization mode."""
 
     def __init__(self, path: Path, start: dict, t0: float = 0.0):
-        self.md = read_model_description(path)
-        self.dir = extract(path)
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="src")
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=t0)
-        self.fmu.enterInitializationMode()
-        for k, v in start.items():
-            self.set(k, v)
-        self.fmu.exitInitializationMode()
+        self.host = FMUHost(path, "src")
+        self.fmu = self.host.fmu  # fmpy's FMU2Slave: doStep and FMU state as fmpy calls them
+        h = self.host
+        h.check(h.setup(t0), "fmi2SetupExperiment", t0)
+        h.check(h.enter_initialization(), "fmi2EnterInitializationMode", t0)
+        h.set(t0, **start)
+        h.check(h.exit_initialization(), "fmi2ExitInitializationMode", t0)
 
     def set(self, name, value):
-        v = self.vars[name]
-        {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "String": self.fmu.setString}[v.type](
-            [v.valueReference], [value])
+        self.host.set(**{name: value})
 
     def get(self, name):
-        v = self.vars[name]
-        return self.fmu.getReal([v.valueReference])[0]
+        return self.host.get([name])[0]
 
     def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
+        self.host.close()
 
 
 def test_build_and_validate(fmus):

@@ -1,7 +1,8 @@
 """Analysis of responses: spectra, Poincaré sections, chaos indicators, motion and impact classes.
 
 Plain functions on numpy arrays, SI units. Modules: :mod:`.spectra` (amplitude spectra, peak
-labels, waterfalls), :mod:`.poincare` (sections, period by clustering, bifurcation data),
+labels, waterfalls), :mod:`.section` (sampling at t = kT), :mod:`.poincare` (period by
+clustering, bifurcation data),
 :mod:`.chaos` (largest Lyapunov exponent, 0-1 test), :mod:`.motion` (the class decision),
 :mod:`.impact` (impact classes from δ), :mod:`.gearbox` (adapters to the gearbox library; not
 imported here, so the rest needs no model).
