@@ -18,6 +18,14 @@ def run_cli(*args, cwd):
     )
 
 
+def test_top_level_help_is_plain_text(tmp_path):
+    r = run_cli("--help", cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.startswith("usage: gearbox-cosim")
+    for markup in ("``", ":class:", ":mod:", ":func:"):
+        assert markup not in r.stdout, markup
+    assert "{run," in r.stdout and "Co-simulation harness" in r.stdout
+
+
 def test_run_writes_netcdf_and_png(tmp_path, fmu_path):
     out = tmp_path / "wind.nc"
     r = run_cli(

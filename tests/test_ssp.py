@@ -83,8 +83,12 @@ def test_write_ssp_refuses_an_unconnected_input(fmus, tmp_path):
 def test_master_from_ssp_runs_in_its_default_order(ssp):
     with Master.from_ssp(ssp, step=H) as m:
         assert list(m.components) == ["wind", "gearbox", "generator"]
+        assert m.name == "WindGearboxGenerator"  # the SSD's system name
         assert m.parameters("generator")["law"] == 2
+        unpacked = m.components["gearbox"].path.parent.parent  # <tmp>/resources/gearbox.fmu
+        assert (unpacked / "SystemStructure.ssd").is_file()
         ds = m.run(T_STOP)
+    assert not unpacked.exists()  # removed when the master closed
     assert ds.attrs["order"] == "gauss-seidel"
     assert np.all(np.isfinite(ds["gearbox.delta"].values))
     assert abs(ds["gearbox.omega_g"].values[-1] - 500 * np.pi / 30) < 0.5
