@@ -20,8 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import scipy.linalg  # noqa: F401  (before any FMU)
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 

@@ -8,9 +8,7 @@ from pathlib import Path
 
 import pytest
 
-# pythonfmu 0.7.0 FMUs whose Python code first loads scipy's libgfortran (numba does) corrupt
-# the heap when an instance is freed; a host that has loaded it first is safe.
-import scipy.linalg  # noqa: F401
+import cosim  # noqa: F401  (loads scipy.linalg before any FMU: the pythonfmu heap issue, see cosim/__init__.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU = ROOT / "build" / "GearRotorBearing.fmu"
