@@ -51,9 +51,7 @@ class FMUComponent(Component):
     def __init__(self, name: str, path: str | Path, params: Mapping[str, Any] | None) -> None:
         super().__init__(name)
         self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"FMU of component {name!r} not found: {self.path}")
-        self.host = FMUHost(self.path, name)
+        self.host = FMUHost(self.path, name)  # FileNotFoundError / ValueError naming the component
         try:
             self.model_name = self.host.model_name
             kept = ("input", "output", "parameter")

@@ -123,9 +123,14 @@ class FMUHost:
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks, self._logger = cb, logger  # alive as long as the instance
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        try:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        except BaseException:
+            if self._owns_dir:
+                shutil.rmtree(self.unzipdir, ignore_errors=True)
+            raise
         self._raw = self.fmu._functions  # fmpy internal: the bare ctypes functions (see the module doc)
         self._inst = self.fmu.component
         self.initialised = False
