@@ -15,9 +15,12 @@ from pythonfmu.enums import Fmi2Status
 def _load_library():
     """Import gearbox_fmu: the host's copy if already imported, else the bundled one.
 
-    The bundled copy is first mirrored to a lasting cache folder (keyed by its content
-    hash) so that numba's compiled-code cache survives the FMU's temporary unzip folder.
+    The bundled copy (with the numba kernels compiled at build time) is first mirrored to a
+    lasting, private cache folder keyed by its content hash, so that numba's compiled code
+    survives the FMU's temporary unzip folder. Without such a folder it runs from the unzip
+    folder. Returns the interface module and the notes for the first instance to log.
     """
+    notes = []
     if "gearbox_fmu" not in sys.modules:
         here = os.path.dirname(os.path.abspath(__file__))
         bundled = os.path.join(here, "gearbox_fmu")
@@ -26,16 +29,44 @@ def _load_library():
             from gearbox_fmu.cache import lasting_copy
 
             sys.path.remove(here)
-            target = lasting_copy(bundled)
-            for name in [m for m in sys.modules if m == "gearbox_fmu" or m.startswith("gearbox_fmu.")]:
-                del sys.modules[name]
+            try:
+                target = lasting_copy(bundled)
+            except OSError as exc:
+                target = here
+                notes.append(f"gearbox_fmu: {exc}. Running the library from the FMU's unzip folder "
+                             f"{here}: code numba compiles here is not kept for later runs.")
+            if target != here:
+                for name in [m for m in sys.modules if m == "gearbox_fmu" or m.startswith("gearbox_fmu.")]:
+                    del sys.modules[name]
             sys.path.insert(0, target)
     import gearbox_fmu.interface as lib
 
-    return lib
+    return lib, notes
 
 
-lib = _load_library()
+lib, _notes = _load_library()
+# pythonfmu executes this file again in the same globals at each instantiation (after importing
+# it): notes not yet logged are kept, and only the first load makes any
+_load_notes = globals().get("_load_notes", []) + _notes
+
+
+def _announce(slave):
+    """Through the first instance's logger (sent at its next FMI call, before any kernel runs):
+    the load notes, and, once per process, that numba must compile the kernels, if it must."""
+    global _load_notes
+    notes, _load_notes = _load_notes, []
+    for text in notes:
+        slave.log(text, Fmi2Status.warning)
+    try:
+        from gearbox_fmu.precompile import compile_notice
+
+        text = compile_notice()
+    except Exception as exc:  # the notice must never stop the FMU
+        text = f"gearbox_fmu: cannot tell whether the kernels are compiled ({type(exc).__name__}: {exc})"
+    if text:
+        slave.log(text, Fmi2Status.ok, category="info")
+
+
 _torque_inputs = operator.attrgetter(*lib.TORQUE_INPUTS)  # do_step's inputs, in the session's order
 
 # pythonfmu 0.7.0 (Linux) keeps a static std::shared_ptr<PyState>, set at the first
@@ -103,12 +134,15 @@ class GearRotorBearing(Fmi2Slave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=1e-3)
     units = lib.UNITS
     no_direct_feedthrough = True  # outputs depend on the state only (inputs act over the next step)
+    log_categories = {**Fmi2Slave.log_categories,
+                      "info": "one-time work of the FMU: compiling its kernels for this machine, how long"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         _PINNED_GLOBALS.append(globals())
         self._resources = kwargs.get("resources") or os.path.dirname(os.path.abspath(__file__))
         _guard_exit(self._resources)
+        _announce(self)
         self._session = None
         self._error = None
         self._start_time = 0.0

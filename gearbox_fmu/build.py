@@ -139,9 +139,22 @@ def build_fmu(script: str | Path, dest: str | Path, project_files: Iterable[str 
 
 
 def build_gearbox(dest_dir: str | Path = ROOT / "build") -> Path:
-    """Build ``GearRotorBearing.fmu`` (the library ships in its resources)."""
-    return build_fmu(FMU_SRC / "GearRotorBearing.py", Path(dest_dir) / "GearRotorBearing.fmu",
-                     project_files=[LIBRARY])
+    """Build ``GearRotorBearing.fmu`` (the library and its compiled kernels ship in its resources)."""
+    fmu = build_fmu(FMU_SRC / "GearRotorBearing.py", Path(dest_dir) / "GearRotorBearing.fmu",
+                    project_files=[LIBRARY])
+    return add_compiled_kernels(fmu)
+
+
+def add_compiled_kernels(fmu: Path) -> Path:
+    """Ship numba's kernels compiled on this machine in ``fmu`` (staged once per library version
+    in ``.jit-cache`` beside it) and seed the source tree's numba cache with them
+    (:mod:`gearbox_fmu.precompile`)."""
+    from .precompile import seed, ship, stage
+
+    staged = stage(fmu.parent / ".jit-cache")
+    ship(fmu, staged)
+    seed(staged, LIBRARY)
+    return fmu
 
 
 def main(argv: list[str] | None = None) -> None:

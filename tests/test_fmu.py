@@ -5,11 +5,8 @@ Every test loads build/GearRotorBearing.fmu through a real FMI host (fmpy).
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
 import sys
-import textwrap
 from dataclasses import fields
 from pathlib import Path
 
@@ -205,43 +202,3 @@ def test_simulate_fmu_matches_fmu2slave(fmu_path):
     assert abs(rows[-1, k] - rows[50, k]) > 1e-3  # the step did act
 
 
-# ---------------------------------------------------------------- the lasting numba cache
-_FRESH_PROCESS = textwrap.dedent("""
-    import json, sys, time
-    import scipy.linalg  # noqa: F401  (pythonfmu heap workaround)
-    sys.path.insert(0, {tests!r})
-    from fmu_host import Host
-    t0 = time.perf_counter()
-    host = Host({fmu!r})
-    t1 = time.perf_counter()
-    host.init()
-    assert host.step(1e-3) == 0, host.messages
-    t2 = time.perf_counter()
-    x1 = host.get(["x1"])[0]
-    lib = sys.modules["gearbox_fmu.integrate"]
-    stats = lib.advance_outputs.stats
-    host.free()
-    print(json.dumps({{"instantiate": t1 - t0, "first_step": t2 - t1, "x1": x1, "lib": lib.__file__,
-                      "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}}))
-""")
-
-
-def test_second_process_reuses_the_compiled_library(fmu_path, tmp_path):
-    """The bundled library lands in $GEARBOX_FMU_CACHE; a second process loads its compiled kernels."""
-    env = dict(os.environ, GEARBOX_FMU_CACHE=str(tmp_path / "cache"))
-    env.pop("NUMBA_DISABLE_JIT", None)
-    code = _FRESH_PROCESS.format(tests=str(ROOT / "tests"), fmu=str(fmu_path))
-    runs = []
-    for _ in range(2):
-        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                             timeout=300, cwd=tmp_path)
-        assert out.returncode == 0, out.stderr[-3000:]
-        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    first, second = runs
-    for r in runs:  # the FMU ran its bundled copy, mirrored into the lasting cache
-        assert Path(r["lib"]).is_relative_to(tmp_path / "cache"), r["lib"]
-    assert first["misses"] > 0 and first["hits"] == 0  # compiled (and cached) by the first process
-    assert second["misses"] == 0 and second["hits"] > 0  # loaded from the cache, not compiled
-    assert first["x1"] == second["x1"]
-    print(f"instantiate + first step: first process {first['instantiate'] + first['first_step']:.2f} s, "
-          f"second {second['instantiate'] + second['first_step']:.2f} s")

@@ -1,0 +1,217 @@
+"""numba's compiled kernels ahead of first use: built with the FMU, shipped in it, and told about.
+
+numba (``cache=True``) keeps compiled code in the ``__pycache__`` folder beside each source: an
+index (``*.nbi``) whose entries hold for the same source (content hash; (mtime, size) before
+numba 0.68), numba and Python versions and CPU (name and features), and data (``*.nbc``). The
+build compiles the kernels once per library version in a staging copy (:func:`stage`), ships the
+files in the FMU (:func:`ship`; the FMU's lasting copy, :mod:`gearbox_fmu.cache`, carries them) and
+seeds the source tree with them (:func:`seed`). A host whose CPU, numba and Python match loads
+them in well under a second; anywhere else numba compiles on first use, which
+:func:`compile_notice` says beforehand. The equations stay in :mod:`~gearbox_fmu.model`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+from .cache import MANIFEST, NUMBA_SUFFIXES, copy_package, digest, shipped_files
+
+PACKAGE = Path(__file__).resolve().parent
+#: the kernels the FMU calls from Python (module, function); their callees are compiled into them
+FMU_ENTRY_POINTS = (("integrate", "advance_outputs"), ("model", "output_vector"))
+#: the library's other entry points (solve, sampling, the right-hand side, a bare Stepper)
+LIBRARY_ENTRY_POINTS = (("integrate", "sample"), ("integrate", "advance"), ("model", "mesh"),
+                        ("model", "rhs"))
+
+
+def warm() -> None:
+    """Call every entry point once with the argument types the FMU and the library use, so
+    that numba compiles them into its cache (or loads them from it)."""
+    from .integrate import Stepper, grid_step, solve
+    from .interface import INPUTS, PARAMETERS, TORQUE_INPUTS, start
+    from .model import derivative, harmonic_torques, initial_state, pack
+    from .parameters import Parameters
+
+    session = start({name: v[0] for name, v in PARAMETERS.items()}, 0.0)  # model.output_vector
+    session.step(0.0, 1e-4, [INPUTS[name][0] for name in TORQUE_INPUTS])  # advance_outputs
+    p = Parameters()
+    y0 = initial_state(p)
+    solve(p, p.Tm).mesh()  # sample, mesh
+    derivative(p, 0.0, y0)  # rhs
+    Stepper(pack(p), grid_step(p.Tm), 0.0, y0).advance(1e-4, harmonic_torques(p))  # advance
+
+
+def _dispatcher(module: str, name: str):
+    return getattr(importlib.import_module(f"{__package__}.{module}"), name)
+
+
+def missing_kernels(entry_points=FMU_ENTRY_POINTS, loaded_counts: bool = True) -> list[str]:
+    """The entry points numba will compile on their first call here: not in its cache for this
+    CPU, numba and Python, nor (``loaded_counts``) compiled or loaded in this process already
+    (empty under NUMBA_DISABLE_JIT)."""
+    from numba import config
+
+    if config.DISABLE_JIT:
+        return []
+    from numba.core.registry import cpu_target
+
+    magic = cpu_target.target_context.codegen().magic_tuple()  # (triple, CPU name, features)
+    missing = []
+    for module, name in entry_points:
+        disp = _dispatcher(module, name)
+        if loaded_counts and disp.overloads:
+            continue
+        try:  # numba's own index: {} when stale (source, numba version)
+            index = disp._cache._cache_file._load_index()
+        except Exception:
+            index = {}
+        if not any(key[1] == magic for key in index):
+            missing.append(f"{module}.{name}")
+    return missing
+
+
+def manifest(package_dir: str | os.PathLike = PACKAGE) -> dict:
+    """What the build recorded beside the shipped kernels ({} if there are none)."""
+    try:
+        return json.loads((Path(package_dir) / "__pycache__" / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+_noticed = False
+
+
+def compile_notice() -> str | None:
+    """One line for the FMI logger if the FMU's kernels must be compiled here, else None; only
+    the first call in a process tells (later ones return None)."""
+    global _noticed
+    if _noticed:
+        return None
+    _noticed = True
+    missing = missing_kernels()
+    if not missing:
+        return None
+    import numba
+    from numba.core.registry import cpu_target
+
+    cpu = cpu_target.target_context.codegen().magic_tuple()[1]
+    here = f"CPU {cpu}, numba {numba.__version__}, Python {sys.version_info[0]}.{sys.version_info[1]}"
+    built = manifest()
+    if built:
+        shipped = (f"the FMU ships them compiled for CPU {built['cpu']}, numba {built['numba']}, "
+                   f"Python {built['python']}")
+        took = f"about {built['compile_seconds']:.0f} s (CPU time on the build machine)"
+    else:
+        shipped, took = "no compiled code shipped with this library", "typically 30-60 s"
+    where = _dispatcher(*FMU_ENTRY_POINTS[0]).stats.cache_path
+    return (f"gearbox_fmu: compiling the numba kernels {', '.join(missing)} for this machine ({here}; "
+            f"{shipped}): {took}, once, before the first step; numba keeps them in {where}")
+
+
+# ----------------------------------------------------------------------------- the build's side
+def _numba_version() -> str:
+    from importlib.metadata import version
+
+    return version("numba")
+
+
+def stage(root: str | os.PathLike) -> Path:
+    """A copy of this package whose numba cache holds every entry point compiled on this machine:
+    ``root/lib-<key>/gearbox_fmu``, made once per content of the kernels' sources (and of this
+    module), Python and numba version; other stages in ``root`` are removed. The compile runs in
+    a fresh interpreter. (numba checks each function's own source file; a kernel inlines
+    functions of the other kernel module, hence one key over all of them.)"""
+    root = Path(root).resolve()
+    sources = [p for p in shipped_files(PACKAGE) if p.suffix == ".py"]
+    kernels = [p for p in sources if p.name == "precompile.py" or "from numba import" in p.read_text()]
+    py = f"{sys.version_info[0]}{sys.version_info[1]}"
+    key = f"{digest(PACKAGE, kernels)[:12]}-py{py}-nb{_numba_version()}"
+    done = root / f"lib-{key}"
+    if (done / PACKAGE.name / "__pycache__" / MANIFEST).is_file():
+        return done / PACKAGE.name
+    root.mkdir(parents=True, exist_ok=True)
+    for old in root.glob("lib-*"):
+        shutil.rmtree(old, ignore_errors=True)
+    tmp = Path(tempfile.mkdtemp(dir=root, prefix=".partial-"))
+    try:
+        copy_package(PACKAGE, tmp / PACKAGE.name, sources_only=True)
+        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
+        env["PYTHONPATH"] = str(tmp)  # before the installed (editable) copy
+        print(f"gearbox_fmu: compiling the numba kernels to ship in the FMU (about a minute, once per "
+              f"library version) in {done}", file=sys.stderr, flush=True)
+        code = f"from {__package__}.precompile import _compile_here; _compile_here()"
+        subprocess.run([sys.executable, "-c", code], cwd=tmp, env=env, check=True)
+        os.replace(tmp, done)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return done / PACKAGE.name
+
+
+def _compile_here() -> None:
+    """(In the staging interpreter.) Compile every entry point, record the manifest."""
+    if PACKAGE.parent != Path.cwd().resolve():
+        raise RuntimeError(f"staging imported {PACKAGE}, not the copy in {Path.cwd()}")
+    import numba
+    from numba.core.registry import cpu_target
+
+    t0 = time.process_time()  # numba compiles on one core: CPU time, not the (shared) wall clock
+    warm()
+    seconds = time.process_time() - t0
+    triple, cpu, _features = cpu_target.target_context.codegen().magic_tuple()
+    still = missing_kernels(FMU_ENTRY_POINTS + LIBRARY_ENTRY_POINTS, loaded_counts=False)
+    if still:
+        raise RuntimeError(f"not cached after compiling: {still}")
+    record = {"cpu": cpu, "triple": triple, "numba": numba.__version__,
+              "python": f"{sys.version_info[0]}.{sys.version_info[1]}", "compile_seconds": round(seconds, 1)}
+    (PACKAGE / "__pycache__" / MANIFEST).write_text(json.dumps(record, indent=1))
+
+
+def numba_files(package_dir: str | os.PathLike) -> list[Path]:
+    """numba's cache files and the manifest in ``package_dir/__pycache__``."""
+    cache = Path(package_dir) / "__pycache__"
+    return sorted(p for p in cache.iterdir() if p.suffix in NUMBA_SUFFIXES or p.name == MANIFEST)
+
+
+def ship(fmu: str | os.PathLike, staged: str | os.PathLike) -> None:
+    """Add the staged numba files to ``fmu`` as ``resources/<package>/__pycache__/*``."""
+    fmu = Path(fmu)
+    tmp = fmu.with_suffix(".ship.tmp")
+    shutil.copyfile(fmu, tmp)
+    try:
+        with zipfile.ZipFile(tmp, "a", zipfile.ZIP_DEFLATED) as z:
+            for p in numba_files(staged):
+                z.write(p, f"resources/{PACKAGE.name}/__pycache__/{p.name}")
+        os.replace(tmp, fmu)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def seed(staged: str | os.PathLike, package_dir: str | os.PathLike = PACKAGE) -> int:
+    """Copy each staged function's cache (index and data) into ``package_dir/__pycache__`` where
+    that function has no index yet (a fresh clone: its tests then load instead of compiling).
+    Returns the number of functions seeded; a read-only tree is left alone."""
+    src, dst = Path(staged) / "__pycache__", Path(package_dir) / "__pycache__"
+    count = 0
+    try:
+        dst.mkdir(exist_ok=True)
+        for index in sorted(src.glob("*.nbi")):
+            if (dst / index.name).exists():
+                continue
+            stem = index.name[: -len(".nbi")]
+            for p in sorted(src.glob(f"{stem}.*.nbc")) + [index]:  # the index last: it names the data
+                tmp = dst / f".{p.name}.{os.getpid()}.tmp"
+                shutil.copyfile(p, tmp)
+                os.replace(tmp, dst / p.name)
+            count += 1
+    except OSError:
+        pass
+    return count
