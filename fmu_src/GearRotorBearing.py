@@ -58,9 +58,9 @@ def _announce(slave):
     for text in notes:
         slave.log(text, Fmi2Status.warning)
     try:
-        from gearbox_fmu.precompile import compile_notice
+        from gearbox_fmu.precompile import prepare_kernels
 
-        text = compile_notice()
+        text = prepare_kernels()
     except Exception as exc:  # the notice must never stop the FMU
         text = f"gearbox_fmu: cannot tell whether the kernels are compiled ({type(exc).__name__}: {exc})"
     if text:

@@ -7,7 +7,7 @@ build compiles the kernels once per library version in a staging copy (:func:`st
 files in the FMU (:func:`ship`; the FMU's lasting copy, :mod:`gearbox_fmu.cache`, carries them) and
 seeds the source tree with them (:func:`seed`). A host whose CPU, numba and Python match loads
 them in well under a second; anywhere else numba compiles on first use, which
-:func:`compile_notice` says beforehand. The equations stay in :mod:`~gearbox_fmu.model`.
+:func:`prepare_kernels` says beforehand. The equations stay in :mod:`~gearbox_fmu.model`.
 """
 
 from __future__ import annotations
@@ -87,16 +87,18 @@ def manifest(package_dir: str | os.PathLike = PACKAGE) -> dict:
         return {}
 
 
-_noticed = False
+_prepared = False
 
 
-def compile_notice() -> str | None:
-    """One line for the FMI logger if the FMU's kernels must be compiled here, else None; only
-    the first call in a process tells (later ones return None)."""
-    global _noticed
-    if _noticed:
+def prepare_kernels() -> str | None:
+    """Once per process, before the first kernel call: put the shipped kernels where numba looks
+    for them (:func:`place_shipped`), and return one line for the FMI logger if numba must still
+    compile them here (else None; later calls return None)."""
+    global _prepared
+    if _prepared:
         return None
-    _noticed = True
+    _prepared = True
+    place_shipped()
     missing = missing_kernels()
     if not missing:
         return None
@@ -196,13 +198,30 @@ def ship(fmu: str | os.PathLike, staged: str | os.PathLike) -> None:
 
 
 def seed(staged: str | os.PathLike, package_dir: str | os.PathLike = PACKAGE) -> int:
-    """Copy each staged function's cache (index and data) into ``package_dir/__pycache__`` where
-    that function has no index yet (a fresh clone: its tests then load instead of compiling).
-    Returns the number of functions seeded; a read-only tree is left alone."""
-    src, dst = Path(staged) / "__pycache__", Path(package_dir) / "__pycache__"
+    """Copy the staged kernels into ``package_dir/__pycache__`` (:func:`copy_kernels`): a fresh
+    clone's tests then load instead of compiling. Returns the number of functions seeded."""
+    return copy_kernels(Path(staged) / "__pycache__", Path(package_dir) / "__pycache__")
+
+
+def place_shipped(package_dir: str | os.PathLike = PACKAGE) -> int:
+    """Where numba keeps its cache away from the sources (``NUMBA_CACHE_DIR``), copy the shipped
+    kernels there (:func:`copy_kernels`). Returns the number of functions placed."""
+    from numba import config
+
+    if config.DISABLE_JIT:
+        return 0
+    shipped = Path(package_dir) / "__pycache__"
+    used = Path(_dispatcher(*FMU_ENTRY_POINTS[0]).stats.cache_path)
+    return 0 if used == shipped or not shipped.is_dir() else copy_kernels(shipped, used)
+
+
+def copy_kernels(src: Path, dst: Path) -> int:
+    """Copy each function's numba cache (index and data) from ``src`` to ``dst`` where that
+    function has no index yet (nothing is overwritten), each file written whole then renamed.
+    Returns the number of functions copied; an unwritable ``dst`` is left alone."""
     count = 0
     try:
-        dst.mkdir(exist_ok=True)
+        dst.mkdir(parents=True, exist_ok=True)
         for index in sorted(src.glob("*.nbi")):
             if (dst / index.name).exists():
                 continue

@@ -1,7 +1,7 @@
 """The FMU's first start: shipped compiled kernels, the lasting copy, concurrent starts, the notice.
 
 Every case runs the real built FMU through fmpy in fresh processes (tests/fresh_fmu.py) with
-their own empty cache folder (``GEARBOX_FMU_CACHE``; ``NUMBA_CACHE_DIR`` unset). A numba cache
+their own empty cache folder (``GEARBOX_FMU_CACHE``; ``NUMBA_CACHE_DIR`` unset unless given). A numba cache
 miss in those processes is a compile; ``NUMBA_CPU_NAME=generic`` gives numba another CPU
 name, as on a machine the shipped kernels were not built for.
 """
@@ -37,9 +37,8 @@ RUN = {"params": {"omega1": P.omega1, "er": P.er}, "names": NAMES, "step": H, "n
 
 def start(spec: dict, cache: Path, cwd: Path, **env: str) -> subprocess.Popen:
     """A fresh process running tests/fresh_fmu.py with ``spec``; ``cache`` its cache folder."""
-    environ = dict(os.environ, GEARBOX_FMU_CACHE=str(cache), **env)
-    for name in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT"):
-        environ.pop(name, None)
+    environ = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
+    environ.update(GEARBOX_FMU_CACHE=str(cache), **env)
     return subprocess.Popen([sys.executable, str(TESTS / "fresh_fmu.py"), json.dumps(spec)], env=environ,
                             cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -177,6 +176,16 @@ def test_without_a_private_cache_folder_it_runs_from_the_unzip_folder(fmu_path, 
     assert "writable by others" in warnings[0][2] and "unzip folder" in warnings[0][2]
     assert list(unsafe.iterdir()) == []
     assert not Path(r["lib"]).is_relative_to(unsafe) and r["misses"] == 0
+
+
+def test_with_numba_cache_dir_set_the_shipped_kernels_are_found_there(fmu_path, tmp_path):
+    """NUMBA_CACHE_DIR moves numba's cache away from the sources: the FMU puts its shipped
+    kernels there first, so it still compiles nothing."""
+    numba_dir = tmp_path / "numba"
+    r = fresh(fmu_path, tmp_path / "cache", tmp_path, NUMBA_CACHE_DIR=str(numba_dir))
+    assert r["misses"] == 0 and r["hits"] > 0, r
+    assert list(numba_dir.rglob("integrate.advance_outputs-*.nbi"))
+    assert not [m for m in r["messages"] if m[1] == "info"]
 
 
 @pytest.mark.slow
