@@ -3,24 +3,28 @@
 numba (``cache=True``) keeps compiled code in the ``__pycache__`` folder beside each source: an
 index (``*.nbi``) whose entries hold for the same source (content hash; (mtime, size) before
 numba 0.68), numba and Python versions and CPU (name and features), and data (``*.nbc``). The
-build compiles the kernels once per library version in a staging copy (:func:`stage`), ships the
-files in the FMU (:func:`ship`; the FMU's lasting copy, :mod:`gearbox_fmu.cache`, carries them) and
-seeds the source tree with them (:func:`seed`). A host whose CPU, numba and Python match loads
-them in well under a second; anywhere else numba compiles on first use, which
-:func:`prepare_kernels` says beforehand. The equations stay in :mod:`~gearbox_fmu.model`.
+build compiles the kernels once per version of their sources in a staging copy (:func:`stage`),
+ships the files in the FMU (:func:`ship`; the FMU's lasting copy, :mod:`gearbox_fmu.cache`,
+carries them) and seeds the source tree with them (:func:`seed`). A host whose CPU, numba and
+Python match loads them in well under a second; anywhere else numba compiles on first use,
+which :func:`prepare_kernels` says beforehand. The equations stay in :mod:`~gearbox_fmu.model`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import inspect
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from .cache import MANIFEST, NUMBA_SUFFIXES, copy_package, digest, shipped_files
@@ -50,11 +54,12 @@ def warm() -> None:
     Stepper(pack(p), grid_step(p.Tm), 0.0, y0).advance(1e-4, harmonic_torques(p))  # advance
 
 
-def _dispatcher(module: str, name: str):
+def _dispatcher(module: str, name: str):  # a numba dispatcher of this package
     return getattr(importlib.import_module(f"{__package__}.{module}"), name)
 
 
-def missing_kernels(entry_points=FMU_ENTRY_POINTS, loaded_counts: bool = True) -> list[str]:
+def missing_kernels(entry_points: Sequence[tuple[str, str]] = FMU_ENTRY_POINTS,
+                    loaded_counts: bool = True) -> list[str]:
     """The entry points numba will compile on their first call here: not in its cache for this
     CPU, numba and Python, nor (``loaded_counts``) compiled or loaded in this process already
     (empty under NUMBA_DISABLE_JIT)."""
@@ -128,15 +133,16 @@ def _numba_version() -> str:
 
 def stage(root: str | os.PathLike) -> Path:
     """A copy of this package whose numba cache holds every entry point compiled on this machine:
-    ``root/lib-<key>/gearbox_fmu``, made once per content of the kernels' sources (and of this
-    module), Python and numba version; other stages in ``root`` are removed. The compile runs in
-    a fresh interpreter. (numba checks each function's own source file; a kernel inlines
-    functions of the other kernel module, hence one key over all of them.)"""
+    ``root/lib-<key>/gearbox_fmu``, made once per content of the kernels' sources (the modules
+    that import numba) and of :func:`warm`, Python and numba version; other stages in ``root``
+    are removed. The compile runs in a fresh interpreter. (numba checks each function's own
+    source file; a kernel inlines functions of the other kernel module, hence one key over all.)"""
     root = Path(root).resolve()
     sources = [p for p in shipped_files(PACKAGE) if p.suffix == ".py"]
-    kernels = [p for p in sources if p.name == "precompile.py" or "from numba import" in p.read_text()]
+    kernels = [p for p in sources if re.search(r"^from numba import", p.read_text(), re.M)]
+    what = hashlib.sha256(inspect.getsource(warm).encode()).hexdigest()[:6]  # what gets compiled
     py = f"{sys.version_info[0]}{sys.version_info[1]}"
-    key = f"{digest(PACKAGE, kernels)[:12]}-py{py}-nb{_numba_version()}"
+    key = f"{digest(PACKAGE, kernels)[:12]}{what}-py{py}-nb{_numba_version()}"
     done = root / f"lib-{key}"
     if (done / PACKAGE.name / "__pycache__" / MANIFEST).is_file():
         return done / PACKAGE.name
@@ -152,7 +158,11 @@ def stage(root: str | os.PathLike) -> Path:
               f"library version) in {done}", file=sys.stderr, flush=True)
         code = f"from {__package__}.precompile import _compile_here; _compile_here()"
         subprocess.run([sys.executable, "-c", code], cwd=tmp, env=env, check=True)
-        os.replace(tmp, done)
+        try:
+            os.replace(tmp, done)
+        except OSError:  # another build was first
+            if not (done / PACKAGE.name / "__pycache__" / MANIFEST).is_file():
+                raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return done / PACKAGE.name
