@@ -155,7 +155,7 @@ def stage(root: str | os.PathLike) -> Path:
         env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
         env["PYTHONPATH"] = str(tmp)  # before the installed (editable) copy
         print(f"gearbox_fmu: compiling the numba kernels to ship in the FMU (about a minute, once per "
-              f"library version) in {done}", file=sys.stderr, flush=True)
+              f"version of their sources) in {done}", file=sys.stderr, flush=True)
         code = f"from {__package__}.precompile import _compile_here; _compile_here()"
         subprocess.run([sys.executable, "-c", code], cwd=tmp, env=env, check=True)
         try:
