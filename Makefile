@@ -15,10 +15,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-build/GearRotorBearing.fmu: $(STAMP) fmu_src/*.py gearbox_fmu/*.py
+build/GearRotorBearing.fmu: $(STAMP) fmu_src/*.py fmu_src/*.c gearbox_fmu/*.py
 	$(BIN)/python -m gearbox_fmu build --dest build
 
-build/HarmonicTorque.fmu: $(STAMP) fmu_src/*.py cosim/sources.py cosim/wind.py cosim/build_sources.py gearbox_fmu/build.py
+build/HarmonicTorque.fmu: $(STAMP) fmu_src/*.py fmu_src/*.c gearbox_fmu/frontend.py cosim/sources.py cosim/wind.py cosim/build_sources.py gearbox_fmu/build.py
 	$(BIN)/python -m cosim.build_sources --dest build
 
 fmu: build/GearRotorBearing.fmu build/HarmonicTorque.fmu

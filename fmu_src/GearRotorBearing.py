@@ -38,43 +38,6 @@ def _load_library():
 lib = _load_library()
 _torque_inputs = operator.attrgetter(*lib.TORQUE_INPUTS)  # do_step's inputs, in the session's order
 
-# pythonfmu 0.7.0 (Linux) keeps a static std::shared_ptr<PyState>, set at the first
-# instantiation. Its binary has STB_GNU_UNIQUE symbols, so dlclose never unloads it, and at
-# process exit the C++ static destructor frees the PyState first, then the library's
-# destructor function finalizePythonInterpreter() releases the same shared_ptr again: a write
-# into freed heap ("corrupted double-linked list" at exit; valgrind: invalid access 8 bytes
-# into a 128-byte block alloc'd in pythonfmu::createInstance, freed in __run_exit_handlers).
-# In a Python host we call finalizePythonInterpreter() ourselves from Python's atexit, while
-# everything is alive: the shared_ptr is then empty and both later releases are no-ops.
-# (Not in a host without Python: there pythonfmu's own thread runs Py_Finalize and atexit.)
-_LIBRARIES = {}  # path of a loaded copy of this FMU's binary -> ctypes handle (kept loaded)
-
-
-def _release_pythonfmu_state():
-    for handle in _LIBRARIES.values():
-        try:
-            handle.finalizePythonInterpreter()
-        except Exception:
-            pass
-
-
-def _guard_exit(resources):
-    """Register this instance's binary for the release at exit (Python hosts on Linux only)."""
-    try:
-        if not sys.platform.startswith("linux") or not getattr(sys, "orig_argv", None):
-            return  # orig_argv is empty when pythonfmu started the interpreter itself
-        import ctypes
-
-        so = os.path.realpath(os.path.join(resources, os.pardir, "binaries", "linux64",
-                                           "GearRotorBearing.so"))
-        if so not in _LIBRARIES and os.path.isfile(so):
-            if not _LIBRARIES:
-                import atexit
-
-                atexit.register(_release_pythonfmu_state)
-            _LIBRARIES[so] = ctypes.CDLL(so)  # the same copy the host loaded (same file)
-    except Exception:
-        pass
 
 def _unpollute_sys_path(resources):
     """Undo pythonfmu's sys.path.insert(0, resources) (one per instantiation): the library is
@@ -108,7 +71,6 @@ class GearRotorBearing(Fmi2Slave):
         super().__init__(**kwargs)
         _PINNED_GLOBALS.append(globals())
         self._resources = kwargs.get("resources") or os.path.dirname(os.path.abspath(__file__))
-        _guard_exit(self._resources)
         self._session = None
         self._error = None
         self._start_time = 0.0
@@ -168,7 +130,10 @@ class GearRotorBearing(Fmi2Slave):
         return super().get_integer(vrs)
 
     # -------------------------------------------------------------- life cycle
-    # pythonfmu turns a Python exception into fmi2Fatal: no hook below lets one escape.
+    # pythonfmu turns a Python exception into fmi2Fatal: no hook below lets one escape. An error
+    # logged here is the call's status: the FMU's C front end (fmu_src/fmi2_frontend.c) returns
+    # fmi2Error for it (fmi2Discard from do_step), and it checks states, value references, types,
+    # causality and variability before these hooks run.
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
 
@@ -188,7 +153,7 @@ class GearRotorBearing(Fmi2Slave):
             self._error = None
         except Exception as exc:  # bad parameters: reported, never raised
             self._session = None
-            self._error = f"bad parameter: {exc}"
+            self._error = f"cannot initialise the model: {exc}"
             self.log(self._error, Fmi2Status.error)
 
     def do_step(self, current_time, step_size):

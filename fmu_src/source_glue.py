@@ -6,10 +6,12 @@ is the plain class in ``cosim/sources.py``, shipped in the FMU's resources as th
 ``sgrbs_sources`` (built by ``cosim.build_sources``, which also ships this file). Outputs are
 computed on every get from the FMU's current time and inputs (direct feedthrough); ``do_step(t, h)``
 moves the time to ``t + h``. No FMI call raises: errors are logged and the step returns False.
+FMU states serialise as tagged JSON (never pickle): loading one runs no code.
 """
 
+import json
+import math
 import os
-import pickle
 import sys
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -142,20 +144,60 @@ class SourceSlave(Fmi2Slave):
                 "time": None if self._model is None else self._model.time}
 
     def _set_fmu_state(self, state):
-        self._values = dict(state["values"])
-        self._start_time = state["start"]
+        try:
+            values, start, time = self._checked_state(state)
+        except (ValueError, TypeError, KeyError) as exc:
+            self.log(f"cannot restore the FMU state: {exc}", Fmi2Status.error)
+            return
+        self._values = values
+        self._start_time = start
         self._model = None
-        if state["time"] is not None:
+        if time is not None:
             try:
                 self._model = self._build(self._start_time)
-                self._model.time = state["time"]
+                self._model.time = time
             except (ValueError, TypeError, RuntimeError) as exc:
+                self._model = None
                 self.log(f"state not restored: {exc}", Fmi2Status.error)
 
-    @staticmethod
-    def _fmu_state_to_bytes(state):
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    def _checked_state(self, state):
+        """(values, start time, model time) of a state dict, or ValueError for anything else."""
+        if not isinstance(state, dict) or "_invalid" in state:
+            raise ValueError(state.get("_invalid") if isinstance(state, dict) else "not an FMU state")
+        values, start, time = state["values"], state["start"], state["time"]
+        names = set(self.Model.parameters) | set(self.Model.inputs)
+        if not isinstance(values, dict) or set(values) != names:
+            raise ValueError(f"the state's variables are not those of {self.Model.__name__}")
+        for name, value in values.items():
+            kind = type(self._values[name])
+            ok = isinstance(value, str) if kind is str else (
+                isinstance(value, int | float) and not isinstance(value, bool))
+            if not ok:
+                raise ValueError(f"{name}={value!r} in the state is not a {kind.__name__}")
+        for what, t in (("start time", start), ("time", time)):
+            if t is not None and not (isinstance(t, int | float) and math.isfinite(t)):
+                raise ValueError(f"{what} {t!r} s in the state is not a finite number")
+        if start is None:
+            raise ValueError("the state has no start time")
+        return dict(values), float(start), None if time is None else float(time)
 
-    @staticmethod
-    def _fmu_state_from_bytes(data):
-        return pickle.loads(data)
+    @classmethod
+    def _state_format(cls):
+        return f"sgrbs_sources-state-1/{cls.Model.__name__}"
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state):
+        return json.dumps({"format": cls._state_format(), "state": state}).encode()
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
+        """The state dict of tagged JSON; anything else gives ``{"_invalid": reason}``, refused
+        (with that reason) when the state is set."""
+        try:
+            doc = json.loads(bytes(data).decode())
+        except (UnicodeDecodeError, ValueError) as exc:
+            return {"_invalid": f"not a serialised {cls.Model.__name__} FMU state ({exc})"}
+        if not (isinstance(doc, dict) and doc.get("format") == cls._state_format()
+                and isinstance(doc.get("state"), dict)):
+            return {"_invalid": f"not a serialised {cls.Model.__name__} FMU state (format tag missing)"}
+        return doc["state"]

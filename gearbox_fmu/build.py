@@ -2,7 +2,9 @@
 
 pythonfmu 0.7.0 writes neither units nor ``ModelStructure/InitialUnknowns``; this module adds
 ``UnitDefinitions`` (SI base-unit exponents), a ``unit`` on every dimensional Real and the
-initial unknowns, so that fmpy's ``validate_fmu`` and other checkers accept the FMU.
+initial unknowns, so that fmpy's ``validate_fmu`` and other checkers accept the FMU. On Linux
+x86-64 the C front end (:mod:`gearbox_fmu.frontend`) becomes the FMU's binary, in front of
+pythonfmu's.
 
 ``python -m gearbox_fmu build [--dest build]`` writes ``build/GearRotorBearing.fmu``.
 """
@@ -17,6 +19,8 @@ import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from . import frontend
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = ROOT / "fmu_src"
@@ -127,13 +131,15 @@ def build_fmu(script: str | Path, dest: str | Path, project_files: Iterable[str 
         raw = FmuBuilder.build_FMU(script, dest=Path(tmp) / dest.name,
                                    project_files=[Path(f).resolve() for f in project_files], **options)
         sys.modules.pop(script.stem, None)
-        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(dest.with_suffix(".tmp"), "w",
-                                                          zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = zin.read(item.filename)
-                if item.filename == "modelDescription.xml":
-                    data = complete_model_description(data, units, feedthrough_free)
-                zout.writestr(item.filename, data)
+        with zipfile.ZipFile(raw) as zin:
+            files = {item.filename: zin.read(item.filename) for item in zin.infolist()}
+    xml = files["modelDescription.xml"] = complete_model_description(files["modelDescription.xml"], units,
+                                                                     feedthrough_free)
+    if frontend.supported():  # the C front end in front of pythonfmu's linux64 binary
+        files = frontend.install(files, xml)
+    with zipfile.ZipFile(dest.with_suffix(".tmp"), "w", zipfile.ZIP_DEFLATED) as zout:
+        for name, data in files.items():
+            zout.writestr(name, data)
     shutil.move(dest.with_suffix(".tmp"), dest)
     return dest
 

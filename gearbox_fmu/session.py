@@ -14,14 +14,38 @@ from typing import Any
 import numpy as np
 
 from .integrate import H_MAX, OK, Stepper, grid_step
-from .model import NSTATE, OUTPUT_NAMES, initial_state, output_vector, pack, rigid_mode_speeds
-from .parameters import Parameters
+from .model import (
+    NSTATE,
+    OUTPUT_NAMES,
+    STATE_NAMES,
+    STATE_UNITS,
+    initial_state,
+    output_vector,
+    pack,
+    rigid_mode_speeds,
+)
+from .parameters import ANY, PHASE_LIMIT, STEPS_PER_HARMONIC_PERIOD, TORQUE_LIMIT, Parameters, check_value
 
 #: the torque inputs, in the order of the torque law (gearbox_fmu.model)
 TORQUE_INPUTS = ("Td", "Td_amp", "Td_omega", "Td_phase", "Tg", "Tg_amp", "Tg_omega", "Tg_phase")
 
 INIT_EQUILIBRIUM = 0  # spec default: static equilibrium, drift-free rigid-body speed (+ dpsi0)
 INIT_GIVEN = 1  # the 16 given start values
+
+H_MIN = 1e-9  # smallest accepted h_max [s] (the largest is the mesh period)
+#: limits of the initial-state values x0_* by unit (init_mode 1), and of dpsi0
+STATE_LIMITS = {"m": 1.0, "rad": 1e9, "m/s": 1e3, "rad/s": 1e5}
+#: name -> (unit, limit) of the torque inputs; the frequencies' limit depends on the grid step
+INPUT_LIMITS: dict[str, tuple[str, float | None]] = {}
+for _s in ("d", "g"):
+    INPUT_LIMITS.update({f"T{_s}": ("N.m", TORQUE_LIMIT), f"T{_s}_amp": ("N.m", TORQUE_LIMIT),
+                         f"T{_s}_omega": ("rad/s", None), f"T{_s}_phase": ("rad", PHASE_LIMIT)})
+
+
+def omega_limit(h: float) -> float:
+    """Largest harmonic input frequency the grid step ``h`` resolves: at least
+    STEPS_PER_HARMONIC_PERIOD internal steps per period [rad/s]."""
+    return 2.0 * math.pi / (STEPS_PER_HARMONIC_PERIOD * h)
 
 
 class StepError(Exception):
@@ -38,11 +62,14 @@ class Session:
         self._args = {"values": dict(values), "t0": t0, "h_max": h_max, "init_mode": init_mode,
                       "x0": None if x0 is None else np.array(x0, float), "dpsi0": dpsi0}
         self.params = Parameters(**values)
-        h = grid_step(self.params.Tm, h_max)
+        Tm = self.params.Tm
+        if not (isinstance(h_max, int | float) and H_MIN <= h_max <= Tm):
+            raise ValueError(f"parameter h_max={h_max!r} s must be within [{H_MIN:g}, {Tm!r}] s "
+                             f"(the mesh period 2 pi/(z1 omega1))")
+        h = grid_step(Tm, h_max)
         if not math.isfinite(t0):
-            raise ValueError(f"start time {t0!r} must be finite")
-        if not math.isfinite(dpsi0):
-            raise ValueError(f"dpsi0={dpsi0!r} must be finite")
+            raise ValueError(f"start time {t0!r} s must be finite")
+        check_value("dpsi0", dpsi0, ANY, STATE_LIMITS["rad/s"], "rad/s")
         if init_mode == INIT_EQUILIBRIUM:
             y0 = initial_state(self.params)
             y0[8:] += rigid_mode_speeds(self.params, dpsi0)
@@ -50,10 +77,15 @@ class Session:
             y0 = np.asarray(x0, float)
             if y0.shape != (NSTATE,) or not np.all(np.isfinite(y0)):
                 raise ValueError("the 16 initial state values must be finite")
+            for name, unit, v in zip(STATE_NAMES, STATE_UNITS, y0, strict=True):
+                check_value("x0_" + name, float(v), ANY, STATE_LIMITS[unit], unit)
         else:
             raise ValueError(f"init_mode={init_mode!r} must be {INIT_EQUILIBRIUM} or {INIT_GIVEN}")
         self._pk = pack(self.params)
         self.failure: str | None = None  # set by a diverged step: the session then refuses to go on
+        self.h = h
+        self._omega_limit = omega_limit(h)
+        self._checked_tq: tuple = ()  # the last torque law that passed the input bounds
         self.stepper = Stepper(self._pk, h, float(t0), y0)
         self.outputs = np.empty(len(OUTPUT_NAMES))
         output_vector(self.stepper.t, self.stepper.y, self._pk, self.outputs)
@@ -74,17 +106,36 @@ class Session:
             raise StepError(f"{self.failure}; no further steps (restore a saved state)")
         if not (dt > 0 and math.isfinite(dt)):
             raise StepError(f"communication step {dt!r} must be > 0 and finite")
+        if tq != self._checked_tq:
+            self._check_inputs(t, tq)
+            self._checked_tq = tuple(tq)
+        if not abs(t - self.stepper.t) <= 1e-9 * max(1.0, abs(t)):  # also refuses a NaN t
+            raise StepError(f"step starts at t={t!r} s but the model is at t={self.stepper.t!r} s")
+        status = self.stepper.advance(t + dt, tq, self.outputs)
+        if status != OK:  # outputs keep the last good values
+            law = ", ".join(f"{n}={v!r} {INPUT_LIMITS[n][0]}" for n, v in zip(TORQUE_INPUTS, tq, strict=True)
+                            if v != 0 or n in ("Td", "Tg"))
+            self.failure = (f"integration diverged in [{t!r}, {t + dt!r}] s (state beyond the physical "
+                            f"range; check parameters, inputs {law} and h_max={self.h!r} s)")
+            raise StepError(self.failure)
+
+    def _check_inputs(self, t: float, tq: Sequence[float]) -> None:
+        """StepError naming the first torque input out of its bound (value, unit, bound)."""
         if len(tq) != 8 or not all(math.isfinite(v) for v in tq):
             bad = ", ".join(f"{n}={v!r}" for n, v in zip(TORQUE_INPUTS, tq, strict=False)
                             if not math.isfinite(v))
-            raise StepError(f"non-finite torque input {bad or repr(list(tq))} at t={t!r}")
-        if abs(t - self.stepper.t) > 1e-9 * max(1.0, abs(t)):
-            raise StepError(f"step starts at t={t!r} but the model is at t={self.stepper.t!r}")
-        status = self.stepper.advance(t + dt, tq, self.outputs)
-        if status != OK:  # outputs keep the last good values
-            self.failure = (f"integration diverged in [{t!r}, {t + dt!r}] s (state beyond the physical "
-                            f"range; check parameters, inputs Td={tq[0]!r}, Tg={tq[4]!r} N.m and h_max)")
-            raise StepError(self.failure)
+            raise StepError(f"non-finite torque input {bad or repr(list(tq))} at t={t!r} s")
+        for name, v in zip(TORQUE_INPUTS, tq, strict=True):
+            unit, limit = INPUT_LIMITS[name]
+            try:
+                if limit is None:  # a harmonic frequency: at most what the internal grid resolves
+                    check_value(name, v, ANY, self._omega_limit, unit, what="input")
+                else:
+                    check_value(name, v, ANY, limit, unit, what="input")
+            except ValueError as exc:
+                note = (f" ({STEPS_PER_HARMONIC_PERIOD} internal steps of h={self.h!r} s per period)"
+                        if limit is None else "")
+                raise StepError(f"{exc}{note} at t={t!r} s") from None
 
     def get_state(self) -> dict:
         """Everything needed to rebuild this session exactly (see :meth:`from_state`)."""
