@@ -81,7 +81,12 @@ typedef struct fe_state {
     struct fe_state* next;
     struct fe_instance* owner;
     fmi2FMUstate inner;
+    int mode; /* the instance's state-machine state when the FMU state was taken (restored with it) */
 } fe_state;
+
+/* serialized form: this header (the state-machine state in its last byte), then pythonfmu's bytes */
+static const char STATE_MAGIC[4] = {'F', 'E', '2', 'S'};
+#define STATE_HEADER 5
 
 typedef struct fe_instance {
     char* name;
@@ -90,6 +95,8 @@ typedef struct fe_instance {
     fmi2Component inner;
     int mode;
     int initialized; /* fmi2ExitInitializationMode succeeded since instantiation or reset */
+    int restored;    /* an initialised FMU state was set into a fresh instance: the host may still run
+                        fmi2SetupExperiment .. fmi2ExitInitializationMode (the model keeps the state) */
     int broken;      /* pythonfmu raised (fmi2Fatal): its instance is gone, never call it again */
     int logging_on;
     int n_cat;
@@ -307,10 +314,11 @@ done:
 }
 
 /* ------------------------------------------------------------------ checks */
-#define FE_BEGIN(fname, mask)                                                                  \
+#define FE_BEGIN(fname, mask) FE_BEGIN_IF(fname, mask, 0)
+#define FE_BEGIN_IF(fname, mask, also)                                                         \
     fe_instance* in = (fe_instance*)c;                                                        \
     if (!in) return fmi2Error;                                                                \
-    if (!(in->mode & (mask))) {                                                               \
+    if (!(in->mode & (mask)) && !(also)) {                                                    \
         fe_log(in, fmi2Error, "%s is not allowed in state %s", fname, mode_name(in->mode));   \
         return fmi2Error;                                                                     \
     }                                                                                         \
@@ -494,7 +502,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                       fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    FE_BEGIN("fmi2SetupExperiment", M_INSTANTIATED)
+    FE_BEGIN_IF("fmi2SetupExperiment", M_INSTANTIATED, in->restored && in->mode == M_STEP_COMPLETE)
     if (!isfinite(startTime)) {
         fe_log(in, fmi2Error, "fmi2SetupExperiment: startTime = %g s must be finite", startTime);
         return fmi2Error;
@@ -514,7 +522,7 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefi
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    FE_BEGIN("fmi2EnterInitializationMode", M_INSTANTIATED)
+    FE_BEGIN_IF("fmi2EnterInitializationMode", M_INSTANTIATED, in->restored && in->mode == M_STEP_COMPLETE)
     fmi2Status st = after(in, "fmi2EnterInitializationMode", CALL(api.EnterInitializationMode(in->inner)));
     if (st <= fmi2Warning) in->mode = M_INIT;
     return st;
@@ -523,6 +531,7 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     FE_BEGIN("fmi2ExitInitializationMode", M_INIT)
     fmi2Status st = after(in, "fmi2ExitInitializationMode", CALL(api.ExitInitializationMode(in->inner)));
+    in->restored = 0;
     if (st <= fmi2Warning) {
         in->mode = M_STEP_COMPLETE;
         in->initialized = 1;
@@ -544,7 +553,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     fmi2Status st = after(in, "fmi2Reset", CALL(api.Reset(in->inner)));
     if (!in->broken) {
         in->mode = M_INSTANTIATED;
-        in->initialized = 0;
+        in->initialized = in->restored = 0;
     }
     return st;
 }
@@ -603,6 +612,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
     if (s) { /* overwrite the given state */
         api.FreeFMUstate(in->inner, &s->inner);
         s->inner = inner;
+        s->mode = in->mode;
         return st;
     }
     if (!(s = (fe_state*)calloc(1, sizeof *s))) {
@@ -612,6 +622,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
     }
     s->owner = in;
     s->inner = inner;
+    s->mode = in->mode;
     s->next = in->states;
     in->states = s;
     *FMUstate = s;
@@ -626,12 +637,16 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
                "or from another instance)" : "FMUstate must not be NULL");
         return fmi2Error;
     }
+    int was = in->mode;
     fmi2Status st = after(in, "fmi2SetFMUstate", CALL(api.SetFMUstate(in->inner, s->inner)));
     if (st >= fmi2Error) {
-        if (in->mode & (M_STEP_COMPLETE | M_STEP_FAILED)) in->mode = M_ERROR; /* the model has no state now */
-    } else if (in->mode & (M_STEP_FAILED | M_ERROR)) {
-        in->mode = in->initialized ? M_STEP_COMPLETE : M_INSTANTIATED;
+        in->mode = M_ERROR; /* the model could not take the state (it logged why) */
+        return st;
     }
+    /* the state machine's state travels with the FMU state (as the Reference FMUs copy theirs) */
+    in->mode = s->mode;
+    in->initialized = (s->mode & (M_STEP_COMPLETE | M_STEP_FAILED | M_TERMINATED)) != 0;
+    in->restored = was == M_INSTANTIATED && s->mode == M_STEP_COMPLETE;
     return st;
 }
 
@@ -661,7 +676,9 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUst
                : "not a live FMU state of this instance");
         return fmi2Error;
     }
-    return after(in, "fmi2SerializedFMUstateSize", CALL(api.SerializedFMUstateSize(in->inner, s->inner, size)));
+    fmi2Status st = after(in, "fmi2SerializedFMUstateSize", CALL(api.SerializedFMUstateSize(in->inner, s->inner, size)));
+    if (st < fmi2Error) *size += STATE_HEADER;
+    return st;
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
@@ -676,12 +693,15 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, 
     size_t need = 0;
     fmi2Status st = after(in, "fmi2SerializeFMUstate", CALL(api.SerializedFMUstateSize(in->inner, s->inner, &need)));
     if (st >= fmi2Error) return st;
-    if (size < need) { /* pythonfmu would copy `size` bytes: refuse a short buffer */
+    if (size < need + STATE_HEADER) { /* pythonfmu would copy `size` bytes: refuse a short buffer */
         fe_log(in, fmi2Error, "fmi2SerializeFMUstate: size = %zu bytes but the state needs %zu "
-               "(fmi2SerializedFMUstateSize)", size, need);
+               "(fmi2SerializedFMUstateSize)", size, need + STATE_HEADER);
         return fmi2Error;
     }
-    return after(in, "fmi2SerializeFMUstate", CALL(api.SerializeFMUstate(in->inner, s->inner, serializedState, need)));
+    memcpy(serializedState, STATE_MAGIC, sizeof STATE_MAGIC);
+    serializedState[4] = (fmi2Byte)s->mode;
+    return after(in, "fmi2SerializeFMUstate",
+                 CALL(api.SerializeFMUstate(in->inner, s->inner, serializedState + STATE_HEADER, need)));
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
@@ -696,14 +716,21 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
         fe_log(in, fmi2Error, "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a live state of this instance");
         return fmi2Error;
     }
+    int mode = size >= STATE_HEADER ? (unsigned char)serializedState[4] : 0;
+    if (size < STATE_HEADER || memcmp(serializedState, STATE_MAGIC, sizeof STATE_MAGIC) != 0 ||
+        !(mode & M_ANY_LIVE) || (mode & (mode - 1))) {
+        fe_log(in, fmi2Error, "fmi2DeSerializeFMUstate: these %zu bytes are not a serialized FMU state of %s "
+               "(header missing)", size, FE_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
     fmi2FMUstate inner = NULL;
-    static const fmi2Byte empty[1] = {0};
     fmi2Status st = after(in, "fmi2DeSerializeFMUstate", CALL(api.DeSerializeFMUstate(
-        in->inner, serializedState ? serializedState : empty, size, &inner)));
+        in->inner, serializedState + STATE_HEADER, size - STATE_HEADER, &inner)));
     if (st >= fmi2Error || !inner) return st >= fmi2Error ? st : fmi2Error;
     if (s) {
         api.FreeFMUstate(in->inner, &s->inner);
         s->inner = inner;
+        s->mode = mode;
         return st;
     }
     if (!(s = (fe_state*)calloc(1, sizeof *s))) {
@@ -713,6 +740,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
     }
     s->owner = in;
     s->inner = inner;
+    s->mode = mode;
     s->next = in->states;
     in->states = s;
     *FMUstate = s;

@@ -116,7 +116,7 @@ def test_restore_after_a_diverged_step_goes_on_as_if_it_had_not_happened(saved):
     host, state, _, t_saved, continuation, reference = saved
     host.fmu.setFMUstate(state)
     host.t = t_saved
-    assert host.step(1e-3, Td=1e12, Tg=0.0) == DISCARD
+    assert host.step(1e-3, Td=1e9, Tg=0.0) == DISCARD
     assert "diverged" in host.errors()[-1], host.messages
     host.fmu.setFMUstate(state)
     host.t = t_saved

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
@@ -134,17 +135,52 @@ def test_fmu_state_round_trip(fmus):
         s.close()
 
 
-def test_bad_parameter_is_logged_not_fatal(fmus):
-    messages = []
+def test_bad_parameter_is_an_error_with_the_message(fmus, capfd):
+    """fmi2ExitInitializationMode returns fmi2Error (fmpy raises); the reason is logged even with
+    logging off (fmpy's default logger prints it)."""
+    with pytest.raises(FMICallException, match="fmi2ExitInitializationMode failed with status 3"):
+        simulate_fmu(str(fmus["GeneratorLoad"]), stop_time=0.1, step_size=0.01, start_values={"law": 7})
+    out = capfd.readouterr().out
+    assert "law=7 must be one of [0, 1, 2]" in out, out
 
-    def logger(component, instance, status, category, message):
-        messages.append(message.decode())
 
-    # the first doStep returns fmi2Discard (fmpy then ends the run at t = 0), the reason is logged
-    r = simulate_fmu(str(fmus["GeneratorLoad"]), stop_time=0.1, step_size=0.01, start_values={"law": 7},
-                     debug_logging=True, logger=logger)
-    assert r["time"].max() == 0.0
-    assert any("law=7 must be one of [0, 1, 2]" in m for m in messages), messages
+class _Crafted:
+    """Unpickling this runs code: it writes a file (the proof that pickle.loads was called)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __reduce__(self):
+        return (Path.write_text, (self.path, "pwned"))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_crafted_pickle_state_is_refused_and_runs_nothing(fmus, name, tmp_path):
+    import pickle
+
+    proof = tmp_path / "pwned.txt"
+    payload = pickle.dumps({"values": _Crafted(proof), "start": 0.0, "time": 0.0})
+    start = {"WindTorque": {"seed": 2, "duration": 60.0}}.get(name, {})
+    s = Slave(fmus[name], start)
+    try:
+        s.fmu.doStep(0.0, 0.1)
+        good = s.fmu.getFMUstate()
+        header = s.fmu.serializeFMUstate(good)[:5]  # the front end's header: the payload reaches Python
+        for data in (payload, header + payload):
+            with pytest.raises(FMICallException) as exc:
+                state = s.fmu.deSerializeFMUstate(data)
+                try:
+                    s.fmu.setFMUstate(state)
+                finally:
+                    s.fmu.freeFMUstate(state)
+            assert exc.value.status == 3
+            assert not proof.exists()
+        s.fmu.setFMUstate(good)  # a real state still restores, and the run goes on
+        s.fmu.doStep(0.1, 0.1)
+        s.fmu.freeFMUstate(good)
+    finally:
+        s.close()
+    assert not proof.exists()
 
 
 def test_fmu_runs_without_the_project(fmus, tmp_path):
