@@ -13,7 +13,10 @@
  *     follow loggingOn and the categories);
  *   - turns an error logged by the model during fmi2ExitInitializationMode, fmi2Set* or
  *     fmi2SetFMUstate into fmi2Error (pythonfmu 0.7.0 returns OK there);
- *   - hands out its own FMU state handles, so a freed or foreign state is refused, not used.
+ *   - hands out its own FMU state handles, so a freed or foreign state is refused, not used;
+ *   - keeps a few freed pythonfmu instances for reuse (fmi2Reset gives a fresh Python object):
+ *     each pythonfmu fmi2Instantiate re-runs the FMU script and leaks what it allocates there
+ *     (about 30 kB), so reuse keeps instantiate/free cycles from growing the process.
  */
 #define _GNU_SOURCE
 #include <Python.h>
@@ -88,10 +91,23 @@ typedef struct fe_state {
 static const char STATE_MAGIC[4] = {'F', 'E', '2', 'S'};
 #define STATE_HEADER 5
 
+/* a pythonfmu instance with the callbacks it was given (it keeps the pointer); pooled when freed */
+typedef struct fe_slot {
+    fmi2CallbackFunctions cb;
+    fmi2Component inner;
+    char* resources;
+    struct fe_slot* next;
+} fe_slot;
+
+#define POOL_MAX 4
+static fe_slot* pool;
+static int pool_size;
+static pthread_mutex_t pool_lock = PTHREAD_MUTEX_INITIALIZER;
+
 typedef struct fe_instance {
     char* name;
     fmi2CallbackFunctions host;  /* the host's callbacks (copied) */
-    fmi2CallbackFunctions inner_cb; /* ours, given to pythonfmu (it keeps the pointer) */
+    fe_slot* slot;
     fmi2Component inner;
     int mode;
     int initialized; /* fmi2ExitInitializationMode succeeded since instantiation or reset */
@@ -464,20 +480,48 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         return NULL;
     }
     in->host = *functions;
-    in->inner_cb = *functions;
-    in->inner_cb.logger = inner_logger;
-    in->inner_cb.componentEnvironment = in;
-    in->inner_cb.stepFinished = NULL;
     in->logging_on = loggingOn != 0;
     in->mode = M_INSTANTIATED;
-    in->inner = CALL(api.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &in->inner_cb, visible,
-                                     fmi2True));
-    if (!in->inner) {
-        fe_log(in, fmi2Error, "fmi2Instantiate: the Python model could not be created (see the message above)");
-        free(in->name);
-        free(in);
-        return NULL;
+    fe_slot* slot = NULL;
+    pthread_mutex_lock(&pool_lock); /* a pooled pythonfmu instance of the same resources, if any */
+    for (fe_slot** link = &pool; *link; link = &(*link)->next)
+        if (!strcmp((*link)->resources, fmuResourceLocation)) {
+            slot = *link;
+            *link = slot->next;
+            pool_size--;
+            break;
+        }
+    pthread_mutex_unlock(&pool_lock);
+    if (slot) {
+        slot->cb.componentEnvironment = in;
+        fmi2Status st = CALL(api.Reset(slot->inner)); /* a fresh Python object */
+        if (st >= fmi2Error) slot = NULL; /* left as it is (pythonfmu may have released it) */
     }
+    if (!slot) {
+        if (!(slot = (fe_slot*)calloc(1, sizeof *slot)) || !(slot->resources = strdup(fmuResourceLocation))) {
+            free(slot);
+            free(in->name);
+            free(in);
+            fe_log(&tmp, fmi2Error, "fmi2Instantiate: out of memory");
+            return NULL;
+        }
+        slot->cb = *functions;
+        slot->cb.logger = inner_logger;
+        slot->cb.componentEnvironment = in;
+        slot->cb.stepFinished = NULL;
+        slot->inner = CALL(api.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &slot->cb, visible,
+                                           fmi2True));
+        if (!slot->inner) {
+            fe_log(in, fmi2Error, "fmi2Instantiate: the Python model could not be created (see the message above)");
+            free(slot->resources);
+            free(slot);
+            free(in->name);
+            free(in);
+            return NULL;
+        }
+    }
+    in->slot = slot;
+    in->inner = slot->inner;
     return in;
 }
 
@@ -495,7 +539,23 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!in) return;
     free_states(in);
     /* a broken instance is left to leak: pythonfmu released its objects already, freeing would again */
-    if (!in->broken) api.FreeInstance(in->inner);
+    if (!in->broken) {
+        fe_slot* slot = in->slot;
+        slot->cb.componentEnvironment = NULL; /* messages of an idle instance go nowhere */
+        pthread_mutex_lock(&pool_lock);
+        int keep = pool_size < POOL_MAX;
+        if (keep) {
+            slot->next = pool;
+            pool = slot;
+            pool_size++;
+        }
+        pthread_mutex_unlock(&pool_lock);
+        if (!keep) {
+            api.FreeInstance(slot->inner);
+            free(slot->resources);
+            free(slot);
+        }
+    }
     free(in->name);
     free(in);
 }

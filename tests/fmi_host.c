@@ -11,6 +11,8 @@
  *   gets S | sets S | frees S | ser S | deser S (last serialized bytes) | deserhex S HEX
  *   sets_foreign             fmi2SetFMUstate with a pointer the FMU never gave out
  *   status                   fmi2GetBooleanStatus(fmi2Terminated)
+ *   cycles N NAME            N x (fmi2Instantiate, fmi2FreeInstance); prints the resident memory
+ *                            growth in kB over the last N/2 cycles (after warming up)
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -53,6 +55,16 @@ static void* sym(const char* name) {
 }
 #define F(T, name) ((T)sym(name))
 typedef fmi2Status (*f_c)(fmi2Component);
+
+static long rss_kb(void) {
+    long pages = 0, resident = 0;
+    FILE* f = fopen("/proc/self/statm", "r");
+    if (f) {
+        if (fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = 0;
+        fclose(f);
+    }
+    return resident * 4;
+}
 
 int main(int argc, char** argv) {
     if (argc != 4) {
@@ -193,6 +205,20 @@ int main(int argc, char** argv) {
             states[s] = NULL;
             st = F(fmi2Status(*)(fmi2Component, const char*, size_t, fmi2FMUstate*), "fmi2DeSerializeFMUstate")(
                 c, bytes, nbytes, &states[s]);
+        } else if (!strcmp(cmd, "cycles")) {
+            int n = 0;
+            char name[256];
+            sscanf(rest, "%d %255s", &n, name);
+            long before = 0;
+            st = 0;
+            for (int i = 0; i < n && !st; i++) {
+                if (i == n / 2) before = rss_kb();
+                fmi2Component x = F(fmi2Component(*)(const char*, int, const char*, const char*, const callbacks*,
+                                                     int, int), "fmi2Instantiate")(name, 1, argv[3], uri, &cb, 0, 0);
+                if (!x) st = 3;
+                else F(void (*)(fmi2Component), "fmi2FreeInstance")(x);
+            }
+            snprintf(out, sizeof out, " %ld", rss_kb() - before);
         } else if (!strcmp(cmd, "status")) {
             int v = -1;
             st = F(fmi2Status(*)(fmi2Component, int, int*), "fmi2GetBooleanStatus")(c, 3, &v);
