@@ -85,7 +85,6 @@ class Session:
         self.failure: str | None = None  # set by a diverged step: the session then refuses to go on
         self.h = h
         self._omega_limit = omega_limit(h)
-        self._checked_tq: tuple = ()  # the last torque law that passed the input bounds
         self.stepper = Stepper(self._pk, h, float(t0), y0)
         self.outputs = np.empty(len(OUTPUT_NAMES))
         output_vector(self.stepper.t, self.stepper.y, self._pk, self.outputs)
@@ -106,9 +105,11 @@ class Session:
             raise StepError(f"{self.failure}; no further steps (restore a saved state)")
         if not (dt > 0 and math.isfinite(dt)):
             raise StepError(f"communication step {dt!r} must be > 0 and finite")
-        if tq != self._checked_tq:
+        w = self._omega_limit  # the bounds of INPUT_LIMITS inline (per step; NaN fails every test)
+        if not (len(tq) == 8 and abs(tq[0]) <= TORQUE_LIMIT and abs(tq[1]) <= TORQUE_LIMIT
+                and abs(tq[2]) <= w and abs(tq[3]) <= PHASE_LIMIT and abs(tq[4]) <= TORQUE_LIMIT
+                and abs(tq[5]) <= TORQUE_LIMIT and abs(tq[6]) <= w and abs(tq[7]) <= PHASE_LIMIT):
             self._check_inputs(t, tq)
-            self._checked_tq = tuple(tq)
         if not abs(t - self.stepper.t) <= 1e-9 * max(1.0, abs(t)):  # also refuses a NaN t
             raise StepError(f"step starts at t={t!r} s but the model is at t={self.stepper.t!r} s")
         status = self.stepper.advance(t + dt, tq, self.outputs)
@@ -121,6 +122,7 @@ class Session:
 
     def _check_inputs(self, t: float, tq: Sequence[float]) -> None:
         """StepError naming the first torque input out of its bound (value, unit, bound)."""
+        tq = tuple(tq)
         if len(tq) != 8 or not all(math.isfinite(v) for v in tq):
             bad = ", ".join(f"{n}={v!r}" for n, v in zip(TORQUE_INPUTS, tq, strict=False)
                             if not math.isfinite(v))
