@@ -193,3 +193,48 @@ def test_source_fmus_run_in_the_c_host_and_refuse_a_pickle_state(c_host, tmp_pat
     # machine is in Error until a good state is set
     sets = run.results[-4]
     assert "cannot restore the FMU state" in sets[3][-1][1], sets
+
+
+def test_a_wrong_libpython_is_reported_by_name(c_host, fmu_path, tmp_path):
+    """GEARBOX_FMU_LIBPYTHON overrides the recorded libpython; a wrong one is an error, not a crash."""
+    md = read_model_description(str(fmu_path))
+    folder = tmp_path / "gearbox"
+    zipfile.ZipFile(fmu_path).extractall(folder)
+    env = {"PATH": "/usr/bin:/bin", "GEARBOX_FMU_LIBPYTHON": str(tmp_path / "libpython-missing.so")}
+    proc = subprocess.run([str(c_host), str(folder), md.coSimulation.modelIdentifier, md.guid],
+                          input="inst 0 x 0\n", capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "= inst 3" in proc.stdout
+    assert "libpython-missing.so" in proc.stdout and "GEARBOX_FMU_LIBPYTHON" in proc.stdout, proc.stdout
+
+
+_CYCLES = """
+import sys
+import scipy.linalg  # noqa: F401
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description(sys.argv[1])
+folder = extract(sys.argv[1])
+def rss_kb():
+    return int(open("/proc/self/statm").read().split()[1]) * 4
+def cycles(n):
+    for _ in range(n):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="cycle")
+        f.instantiate()
+        f.freeInstance()
+cycles(1000)  # warm-up: the interpreter's caches and its garbage collector's high-water mark
+before = rss_kb()
+cycles(1000)
+print(rss_kb() - before)
+"""
+
+
+def test_instantiate_free_cycles_through_fmpy_do_not_grow_the_process(fmu_path):
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", _CYCLES, str(fmu_path)], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    growth = int(run.stdout.split()[-1])
+    assert growth < 1024, f"{growth} kB over 1000 instantiate/free cycles"
