@@ -225,6 +225,11 @@ static int load_python(fe_instance* in) {
     if (!is_init) { /* no Python in the process: load the recorded (or given) libpython globally */
         const char* path = getenv("GEARBOX_FMU_LIBPYTHON");
         if (!path || !*path) path = FE_LIBPYTHON;
+        if (!*path) {
+            fe_log(in, fmi2Error, "no Python in this process and none recorded at build time: set "
+                   "GEARBOX_FMU_LIBPYTHON to a libpython%d.%d shared library", PY_MAJOR_VERSION, PY_MINOR_VERSION);
+            return 0;
+        }
         lib = dlopen(path, RTLD_NOW | RTLD_GLOBAL);
         if (!lib) {
             fe_log(in, fmi2Error, "cannot load the Python library %s (%s); set GEARBOX_FMU_LIBPYTHON to a "

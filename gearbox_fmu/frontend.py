@@ -16,6 +16,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import warnings
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -31,8 +32,17 @@ _INITIAL = {"exact": "e", "approx": "a", "calculated": "c"}
 
 
 def supported() -> bool:
-    """True where the front end is built: Linux x86-64 with a C compiler."""
-    return sys.platform.startswith("linux") and os.uname().machine == "x86_64" and compiler() is not None
+    """True where the front end is built: Linux x86-64 with a C compiler and Python's headers
+    (elsewhere the FMU keeps pythonfmu's binary, with a warning)."""
+    if not (sys.platform.startswith("linux") and os.uname().machine == "x86_64"):
+        return False
+    header = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    checks = (("a C compiler (cc)", compiler() is not None), ("Python.h", header.is_file()))
+    missing = [what for what, ok in checks if not ok]
+    if missing:
+        warnings.warn(f"no {' and no '.join(missing)}: the FMU keeps pythonfmu's own binary (no C front end)",
+                      stacklevel=2)
+    return not missing
 
 
 def compiler() -> str | None:
@@ -44,13 +54,15 @@ def _c(text: str) -> str:
 
 
 def libpython() -> str:
-    """The shared libpython of this interpreter (recorded in the front end)."""
+    """The shared libpython of this interpreter (recorded in the front end); "" if it has none
+    (a statically linked Python: the FMU then needs GEARBOX_FMU_LIBPYTHON in a non-Python host)."""
     libdir = sysconfig.get_config_var("LIBDIR") or ""
     for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
-        if name and (Path(libdir) / name).is_file():
+        if name and ".so" in name and (Path(libdir) / name).is_file():  # not a static libpython.a
             return str(Path(libdir) / name)
-    raise RuntimeError("this Python has no shared libpython (built without --enable-shared): "
-                       "a non-Python FMI host could not load it")
+    warnings.warn("this Python has no shared libpython: in a host without Python the FMU needs "
+                  "GEARBOX_FMU_LIBPYTHON=<libpython3.x.so>", stacklevel=2)
+    return ""
 
 
 def table_header(xml: bytes) -> str:
