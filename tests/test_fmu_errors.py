@@ -207,7 +207,8 @@ _SCRIPT = textwrap.dedent("""
 def test_error_cases_in_a_fresh_process_end_cleanly(fmu_path):
     """The same refusals in a process of their own: no crash, no hang, a clean exit."""
     code = _SCRIPT.format(tests=str(Path(__file__).parent), fmu=str(fmu_path))
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
+    # generous: a fresh process may compile the numba kernels (cold cache) on a loaded machine
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     expected = [ERROR, True, DISCARD, True, ERROR, True, DISCARD, True] * 3
     assert run.stdout.strip().splitlines()[-1] == str(expected)
