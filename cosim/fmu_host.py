@@ -27,11 +27,12 @@ _LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
 
 class CosimError(RuntimeError):
-    """A component failed during a run (FMU status discard/error/fatal, or a source raised)."""
+    """A component failed during a run (FMU status discard/error/fatal, or a source raised);
+    ``status`` is the FMI status (2 discard, 3 error, 4 fatal), None where no FMI call failed."""
 
-    def __init__(self, component: str, t: float, message: str) -> None:
+    def __init__(self, component: str, t: float, message: str, status: int | None = None) -> None:
         super().__init__(f"component {component!r} failed at t={t:.9g} s: {message}")
-        self.component, self.t, self.message = component, t, message
+        self.component, self.t, self.message, self.status = component, t, message, status
 
 
 @dataclass
@@ -151,7 +152,8 @@ class FMUHost:
         """Raise :class:`CosimError` for a status above Warning."""
         if status > WARNING:
             label = {2: "discard", 3: "error", 4: "fatal"}.get(status, str(status))
-            raise CosimError(self.name, t, f"{what} returned fmi2{label.capitalize()}: {self.last_message()}")
+            raise CosimError(self.name, t, f"{what} returned fmi2{label.capitalize()}: {self.last_message()}",
+                             status)
 
     # ---------------------------------------------------------------------- values
     def var(self, name: str) -> Variable:

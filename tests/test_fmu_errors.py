@@ -188,6 +188,7 @@ _SCRIPT = textwrap.dedent("""
     sys.path.insert(0, {tests!r})
     from fmpy.fmi1 import FMICallException
     from fmu_host import Host  # (through cosim: loads scipy.linalg first, see cosim/__init__.py)
+    from cosim.fmu_host import CosimError
     statuses = []
     for params, inputs, h in [({{"km": -1.0}}, {{}}, 1e-3), ({{}}, {{"Td": math.nan}}, 1e-3),
                               ({{}}, {{}}, -1.0), ({{}}, {{"Td": 1e9}}, 1e-3)] * 3:
@@ -195,7 +196,7 @@ _SCRIPT = textwrap.dedent("""
         try:
             host.init(**params)
             statuses.append(host.step(h, **inputs))
-        except FMICallException as exc:
+        except (FMICallException, CosimError) as exc:
             statuses.append(exc.status)
         statuses.append(len(host.errors()) > 0)
         host.free()
