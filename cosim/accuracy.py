@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gearbox_fmu.integrate import solve
+from gearbox_fmu import solve
 from gearbox_fmu.model import STATE_NAMES
 from gearbox_fmu.parameters import RPM, Parameters
 

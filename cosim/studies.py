@@ -135,7 +135,7 @@ class LibraryRunner:
     def run_point(
         self, p: Parameters, y0: np.ndarray | None, t_transient: float, st: Settings
     ) -> PointResult:
-        from gearbox_fmu.integrate import solve
+        from gearbox_fmu import solve
         from gearbox_fmu.model import Fm, delta
 
         t0 = time.perf_counter()

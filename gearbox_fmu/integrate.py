@@ -1,4 +1,8 @@
-"""Compiled integrator: classical RK4 on a fixed grid, with the kinks of f(δ) located.
+"""Compiled integrator kernels: classical RK4 on a fixed grid, with the kinks of f(δ) located.
+
+The drivers are :mod:`gearbox_fmu.stepper` (the FMU's session) and :mod:`gearbox_fmu.solution`
+(``solve``); the crossings come from :mod:`gearbox_fmu.hermite`, the tabulated time terms from
+:mod:`gearbox_fmu.forcing`.
 
 The grid is anchored at t = 0 with ``h = Tm / ceil(Tm / h_max)``, so the forcing period T
 (a whole number of mesh periods) is a whole number of steps and Poincaré samples fall on
@@ -24,22 +28,17 @@ turned to the stages by the stage's angle increment (Taylor polynomials, |Δφ| 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
+from .hermite import _first_crossing
 from .model import (
     ALPHA,
-    EM,
-    ER,
     NSTATE,
     OMEGA1,
     OMEGA2,
     OUTPUT_NAMES,
-    PHIM,
-    Z1,
     B,
     _forcing,
     _mesh_core,
@@ -176,60 +175,6 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
     _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K4, s1, c1, s2, c2)
     for i in range(NSTATE):
         w[iout, i] = w[iy, i] + s / 6.0 * (w[ik1, i] + 2.0 * w[_K2, i] + 2.0 * w[_K3, i] + w[_K4, i])
-
-
-@njit(cache=True, error_model="numpy")
-def _side(g, dg, tol):
-    """Side of a switching surface, taking the direction of motion when on it."""
-    if g > tol:
-        return 1.0
-    if g < -tol:
-        return -1.0
-    return 1.0 if dg > 0 else -1.0
-
-
-@njit(cache=True, error_model="numpy")
-def _hermite_root(g0, dg0, g1, dg1, s):
-    """Root in (0, s) of the cubic Hermite interpolant (g0 and g1 of opposite signs): Newton
-    steps kept inside a shrinking bracket (bisection when a step leaves it)."""
-    a = g0
-    b = s * dg0
-    c = -3.0 * g0 - 2.0 * s * dg0 + 3.0 * g1 - s * dg1
-    d = 2.0 * g0 + s * dg0 - 2.0 * g1 + s * dg1
-    lo, hi = 0.0, 1.0
-    pos_lo = g0 > 0
-    u = g0 / (g0 - g1)  # secant start
-    for _ in range(40):
-        gu = a + u * (b + u * (c + u * d))
-        if (gu > 0) == pos_lo:
-            lo = u
-        else:
-            hi = u
-        du = b + u * (2.0 * c + 3.0 * u * d)
-        un = u - gu / du if du != 0.0 else 0.5 * (lo + hi)
-        if not (lo < un < hi):
-            un = 0.5 * (lo + hi)
-        if abs(un - u) <= 1e-15 or hi - lo <= 1e-15:
-            u = un
-            break
-        u = un
-    return u * s
-
-
-@njit(cache=True, error_model="numpy")
-def _first_crossing(d0, dd0, d1, dd1, b, tol, s):
-    """Earliest sign change of δ − b or δ + b over a step of size s: (time from start, c), or (−1, 0)."""
-    best = -1.0
-    best_c = 0.0
-    for c in (b, -b):
-        sa = _side(d0 - c, dd0, tol)
-        sb = 1.0 if d1 - c > 0 else -1.0
-        if sa != sb:
-            tau = _hermite_root(d0 - c, dd0, d1 - c, dd1, s)
-            if best < 0 or tau < best:
-                best = tau
-                best_c = c
-    return best, best_c
 
 
 @njit(cache=True, error_model="numpy")
@@ -520,48 +465,6 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w, tab):
     return ncross, OK
 
 
-_MAX_TABLE = 16384  # rows per kind of the grid table (P = q N, N steps per mesh period)
-_NO_TABLE = np.zeros((2, 0, 4))
-
-
-def forcing_table(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
-    """The time-only terms on the grid: (2, P, 4) rows [sin(ωd t + φd), sin(ωg t + φg), e, ė] at
-    t = j h (kind 0) and (j + ½) h (kind 1), j < P, P the period of all of them in steps.
-
-    The kernels then take these at grid steps instead of three libm calls per stage time
-    (:func:`_terms`); the torque amplitudes and means stay in ``tq``, so a change of those
-    needs no new table. An empty table (no common period within 64 mesh periods, or P >
-    16384) makes the kernels compute every term.
-    """
-    Tm = 2.0 * math.pi / (p[Z1] * p[OMEGA1])
-    N = round(Tm / h)
-    if N < 1 or abs(Tm / h - N) > 1e-9 * N:
-        return _NO_TABLE
-    q_ok = None
-    for q in range(1, 65):
-        cycles = [q * Tm * w / (2.0 * math.pi) for w in (tq[2], tq[6])]
-        if all(abs(c - round(c)) <= 1e-9 * max(1.0, abs(c)) for c in cycles):
-            q_ok = q
-            break
-    if q_ok is None or q_ok * N > _MAX_TABLE:
-        return _NO_TABLE
-    P = q_ok * N
-    tab = np.empty((2, P, 4))
-    wm = p[Z1] * p[OMEGA1]
-    for kind in (0, 1):
-        t = (np.arange(P) + 0.5 * kind) * h
-        tab[kind, :, 0] = np.sin(tq[2] * t + tq[3])
-        tab[kind, :, 1] = np.sin(tq[6] * t + tq[7])
-        if p[ER] == 0.0:
-            tab[kind, :, 2] = p[EM]
-            tab[kind, :, 3] = 0.0
-        else:
-            arg = wm * t + p[PHIM]
-            tab[kind, :, 2] = p[EM] + p[ER] * np.sin(arg)
-            tab[kind, :, 3] = p[ER] * wm * np.cos(arg)
-    return tab
-
-
 def work() -> np.ndarray:
     """Scratch array for the kernels (stages, crossing work, the memo of F at the last grid point,
     the running extremes of δ)."""
@@ -580,173 +483,3 @@ def reset_extrema(w: np.ndarray, d: float | None = None) -> None:
 def extrema(w: np.ndarray) -> tuple[float, float]:
     """(δ max, δ min) over the segments integrated since :func:`reset_extrema`."""
     return float(w[_SC, 7]), float(w[_SC, 8])
-
-
-@dataclass
-class Stepper:
-    """Integrator state for a stepping driver (an FMU): the torque law switches at step starts.
-
-    The anchor ``(t_a, y_a)`` is a grid point, or the time the torque law last changed; with a
-    constant law (held torques, or a whole harmonic signal) the trajectory does not depend on
-    how the time is cut into steps.
-    """
-
-    p: np.ndarray
-    h: float
-    t: float
-    y: np.ndarray
-    t_a: float = field(init=False)
-    y_a: np.ndarray = field(init=False)
-    tq: np.ndarray = field(default_factory=lambda: np.zeros(8))
-
-    def __post_init__(self) -> None:
-        self.t_a = self.t
-        self.y_a = np.array(self.y, float)
-        self.y = self.y_a.copy()
-        self._w = work()
-        self._tq_seen: tuple | None = None  # the law of the last advance (None: check it afresh)
-        self._tab_key: tuple | None = None
-        self._tab = _NO_TABLE
-        self._tab_builds = 0
-
-    def advance(self, t_end: float, tq: Sequence[float], out: np.ndarray | None = None) -> int:
-        """Integrate from the current time to ``t_end`` under the torque law ``tq`` (8 values,
-        see :mod:`gearbox_fmu.model`). Returns a status. With ``out`` (the outputs at the current
-        time, len(OUTPUT_NAMES)), the outputs at ``t_end`` are written there, δ max and δ min over
-        the internal steps that cover the interval included (:func:`advance_outputs`)."""
-        tq = tuple(tq)
-        if tq != self._tq_seen:  # (a tuple compare: the per-step cost when nothing changed)
-            self._switch(tq)
-        y_b = np.empty(NSTATE)
-        if out is None:
-            t_a, status = advance(self.t_a, self.y_a, t_end, self.h, self.p, self.tq, y_b, self._w, self._tab)
-        else:
-            t_a, status = advance_outputs(self.t_a, self.y_a, self.t, t_end, self.h, self.p, self.tq, y_b,
-                                          self._w, self._tab, out)
-        self.t_a = t_a
-        self.y = y_b
-        self.t = t_end
-        return status
-
-    def _switch(self, tq: tuple) -> None:
-        """A new torque law from the current time on; the grid table for its frequencies and phases."""
-        self._tq_seen = tq
-        law = np.array(tq, float)
-        if not np.array_equal(law, self.tq):
-            if self.t > self.t_a:  # switch exactly at the current time
-                self.y_a = self.y.copy()
-                self.t_a = self.t
-            self.tq = law
-        key = (self.tq[2], self.tq[3], self.tq[6], self.tq[7])
-        if key != self._tab_key:
-            self._tab_builds += 1  # a driver that keeps changing them gets computed terms instead
-            self._tab = forcing_table(self.p, self.tq, self.h) if self._tab_builds <= 8 else _NO_TABLE
-            self._tab_key = key
-
-    def get_state(self) -> dict:
-        """A copy of everything the stepper carries."""
-        return {"h": self.h, "t": self.t, "y": self.y.copy(), "t_a": self.t_a,
-                "y_a": self.y_a.copy(), "tq": self.tq.copy(), "p": self.p.copy(),
-                "tab_builds": self._tab_builds}
-
-    def set_state(self, s: dict) -> None:
-        self.h, self.t, self.t_a = float(s["h"]), float(s["t"]), float(s["t_a"])
-        self.y = np.array(s["y"], float)
-        self.y_a = np.array(s["y_a"], float)
-        self.tq = np.array(s["tq"], float)
-        self.p = np.array(s["p"], float)
-        self._tq_seen = self._tab_key = None
-        # the table is rebuilt (same content) unless the original had given tables up already
-        self._tab_builds = max(int(s.get("tab_builds", 0)) - 1, 0)
-
-
-@dataclass
-class Solution:
-    """Result of :func:`solve`: samples at ``t`` and Poincaré samples at ``tP`` (every T)."""
-
-    params: object
-    t: np.ndarray
-    y: np.ndarray
-    tP: np.ndarray
-    yP: np.ndarray
-    h: float
-    n_crossings: int
-    status: int
-    delta_max: float = math.nan  # δ extremes over [t_transient, t_end] (between grid points too)
-    delta_min: float = math.nan
-
-    @property
-    def success(self) -> bool:
-        return self.status == OK
-
-    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
-        """δ and δ̇ (eq. 4) at the sample times."""
-        from .model import delta
-
-        return delta(self.params, self.t, self.y)
-
-    def Fm(self) -> np.ndarray:
-        """Mesh force (eq. 5) at the sample times."""
-        from .model import Fm
-
-        return Fm(self.params, *self.mesh())
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        """A state column by name (``'x1'``, ``'theta_1_dot'``, ...)."""
-        from .model import STATE_NAMES
-
-        return self.y[:, STATE_NAMES.index(name)]
-
-
-def solve(p, t_end: float, *, y0: np.ndarray | None = None, t_eval: np.ndarray | None = None,
-          dt: float | None = None, t_transient: float = 0.0, h_max: float = H_MAX,
-          tq: np.ndarray | None = None) -> Solution:
-    """Integrate the SGRBS from t = 0 to ``t_end`` (one entry point, like ``solve_ivp``).
-
-    p: :class:`~gearbox_fmu.parameters.Parameters`; y0: initial state (16), default the
-    spec's (:func:`~gearbox_fmu.model.initial_state`); t_eval: sample times, or a uniform
-    grid of step ``dt`` (default Tm/16) from ``t_transient``; Poincaré samples at every
-    multiple of T in [t_transient, t_end]; tq: torque law (default eq. 7 harmonic).
-    """
-    from .model import harmonic_torques, initial_state, pack
-
-    if not (t_end > 0 and math.isfinite(t_end)):
-        raise ValueError(f"t_end={t_end!r} must be a positive finite time [s]")
-    if not 0.0 <= t_transient <= t_end:
-        raise ValueError(f"t_transient={t_transient!r} must lie in [0, t_end]")
-    h = grid_step(p.Tm, h_max)
-    n_steps = int(math.ceil(t_end / h - _SNAP))
-    if t_eval is None:
-        step = p.Tm / 16 if dt is None else dt
-        if not step > 0:
-            raise ValueError(f"dt={dt!r} must be > 0")
-        t_eval = t_transient + step * np.arange(int((t_end - t_transient) / step * (1 + 1e-12)) + 1)
-    t_eval = np.asarray(t_eval, float)
-    if t_eval.size and (np.any(np.diff(t_eval) < 0) or t_eval[0] < 0 or t_eval[-1] > t_end * (1 + 1e-12)):
-        raise ValueError("t_eval must be sorted and within [0, t_end]")
-    kP = np.arange(math.ceil(t_transient / p.T - 1e-9), math.floor(t_end / p.T + 1e-9) + 1)
-    tP = kP * p.T
-    t_all = np.concatenate([t_eval, tP])
-    order = np.argsort(t_all, kind="stable")
-    y = np.array(initial_state(p) if y0 is None else y0, float)
-    if y.shape != (NSTATE,) or not np.all(np.isfinite(y)):
-        raise ValueError("y0 must be 16 finite numbers")
-    Y = np.full((len(t_all), NSTATE), np.nan)
-    t_sorted = t_all[order]
-    pk, law, w = pack(p), harmonic_torques(p) if tq is None else np.asarray(tq, float), work()
-    tab = forcing_table(pk, law, h)
-    # two calls, split at the grid point that starts the transient's end, so that the δ
-    # extremes cover [t_transient, t_end] only (the grid trajectory is the same as one call's)
-    k_tr = min(int(math.floor(t_transient / h + _SNAP)), n_steps)
-    j_tr = int(np.searchsorted(t_sorted, k_tr * h * (1 + 1e-15) + 1e-300, side="right")) if k_tr else 0
-    ncross, status = sample(0.0, y, h, k_tr, t_sorted[:j_tr], pk, law, Y[:j_tr], w, tab) if k_tr else (0, OK)
-    if status == OK:
-        from .model import mesh
-
-        reset_extrema(w, mesh(k_tr * h, y, pk)[0])
-        n2, status = sample(k_tr * h, y, h, n_steps - k_tr, t_sorted[j_tr:], pk, law, Y[j_tr:], w, tab)
-        ncross += n2
-    Yall = np.empty_like(Y)
-    Yall[order] = Y
-    ne = len(t_eval)
-    return Solution(p, t_eval, Yall[:ne], tP, Yall[ne:], h, int(ncross), int(status), *extrema(w))

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrate import DIVERGED, H_MAX, forcing_table, grid_step, sample, work
+from .forcing import forcing_table
+from .integrate import DIVERGED, H_MAX, grid_step, sample, work
 from .model import NSTATE, STATE_NAMES, harmonic_torques, pack
 from .parameters import Parameters
 

@@ -40,10 +40,12 @@ LIBRARY_ENTRY_POINTS = (("integrate", "sample"), ("integrate", "advance"), ("mod
 def warm() -> None:
     """Call every entry point once with the argument types the FMU and the library use, so
     that numba compiles them into its cache (or loads them from it)."""
-    from .integrate import Stepper, grid_step, solve
+    from .integrate import grid_step
     from .interface import INPUTS, PARAMETERS, TORQUE_INPUTS, start
     from .model import derivative, harmonic_torques, initial_state, pack
     from .parameters import Parameters
+    from .solution import solve
+    from .stepper import Stepper
 
     session = start({name: v[0] for name, v in PARAMETERS.items()}, 0.0)  # model.output_vector
     session.step(0.0, 1e-4, [INPUTS[name][0] for name in TORQUE_INPUTS])  # advance_outputs

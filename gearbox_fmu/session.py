@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .integrate import H_MAX, OK, Stepper, grid_step
+from .integrate import H_MAX, OK, grid_step
 from .model import (
     NSTATE,
     OUTPUT_NAMES,
@@ -25,6 +25,7 @@ from .model import (
     rigid_mode_speeds,
 )
 from .parameters import ANY, PHASE_LIMIT, STEPS_PER_HARMONIC_PERIOD, TORQUE_LIMIT, Parameters, check_value
+from .stepper import Stepper
 
 #: the torque inputs, in the order of the torque law (gearbox_fmu.model)
 TORQUE_INPUTS = ("Td", "Td_amp", "Td_omega", "Td_phase", "Tg", "Tg_amp", "Tg_omega", "Tg_phase")

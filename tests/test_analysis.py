@@ -263,7 +263,7 @@ def test_figures_have_units(tmp_path):
 
 def test_gearbox_period_map_matches_solve():
     from cosim.analysis.gearbox import gearbox_period_map
-    from gearbox_fmu.integrate import solve
+    from gearbox_fmu import solve
     from gearbox_fmu.parameters import RPM, Parameters
 
     p = Parameters(omega1=5000 * RPM)
@@ -280,7 +280,7 @@ def test_gearbox_500rpm_through_the_library(capsys):
     period 1 when every Poincaré point repeats the previous one (bearing displacements and speeds,
     to 1e-4 of their range), permanent contact (class II) when δ > b throughout (eq. 4)."""
     from cosim.analysis.gearbox import analyse_gearbox
-    from gearbox_fmu.integrate import solve
+    from gearbox_fmu import solve
     from gearbox_fmu.model import STATE_NAMES, delta
     from gearbox_fmu.parameters import RPM, Parameters
 

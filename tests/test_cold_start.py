@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from fmu_host import REAL_OUTPUTS
 
+from gearbox_fmu import solve
 from gearbox_fmu.cache import MANIFEST
-from gearbox_fmu.integrate import solve
 from gearbox_fmu.interface import PARAMETERS, TORQUE_INPUTS
 from gearbox_fmu.interface import start as library_session
 from gearbox_fmu.model import harmonic_torques

@@ -14,8 +14,7 @@ import math
 import numpy as np
 from scipy.integrate import simpson
 
-from gearbox_fmu import model
-from gearbox_fmu.integrate import solve
+from gearbox_fmu import model, solve
 from gearbox_fmu.parameters import Parameters
 
 UNDAMPED = dict(cm=0.0, ct1=0.0, ct2=0.0, cx1=0.0, cy1=0.0, cx2=0.0, cy2=0.0, rho1=0.0, rho2=0.0, er=0.0)

@@ -16,7 +16,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from fmu_host import REAL_OUTPUTS, STATES, Host
 
-from gearbox_fmu.integrate import H_MAX, solve
+from gearbox_fmu import H_MAX, solve
 from gearbox_fmu.model import constant_torques, delta, initial_state
 from gearbox_fmu.parameters import Parameters
 

@@ -10,7 +10,8 @@ import pytest
 from cosim.master import Master
 from cosim.sources import HarmonicTorque
 from cosim.torques import connect_torque
-from gearbox_fmu.integrate import grid_step, solve
+from gearbox_fmu import solve
+from gearbox_fmu.integrate import grid_step
 from gearbox_fmu.parameters import RPM, Parameters
 
 N_PER = 12  # forcing periods per run

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from gearbox_fmu import model
-from gearbox_fmu.integrate import H_MAX, Stepper, grid_step, solve
+from gearbox_fmu import H_MAX, model, solve
+from gearbox_fmu.integrate import grid_step
 from gearbox_fmu.parameters import RPM, Parameters
+from gearbox_fmu.stepper import Stepper
 
 CASES = {
     # label: (parameters, horizon in forcing periods T, impacts expected)
@@ -142,7 +143,7 @@ def test_divergence_is_reported() -> None:
 def test_forcing_table_equals_the_time_terms_on_the_grid() -> None:
     """The grid table holds sin of both torque phases, e and ė at j h and (j + ½) h, periodic
     in P steps: at grid points k h far from 0 it matches eq. (7)'s terms computed there."""
-    from gearbox_fmu.integrate import forcing_table
+    from gearbox_fmu.forcing import forcing_table
     from gearbox_fmu.model import _forcing
 
     p = Parameters(omega1=300.0, er=30e-6, phim=0.3, phid=0.2, phig=-0.4)

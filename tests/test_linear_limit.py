@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from gearbox_fmu import model
-from gearbox_fmu.integrate import solve
+from gearbox_fmu import model, solve
 from gearbox_fmu.parameters import RPM, Parameters
 
 TD, X1, Y1, T1, X2, Y2, T2, TG = range(8)
