@@ -16,9 +16,9 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 build/GearRotorBearing.fmu: $(STAMP) fmu_src/*.py fmu_src/*.c gearbox_fmu/*.py
-	$(BIN)/python -m gearbox_fmu build --dest build
+	$(BIN)/python -m fmu_src build --dest build
 
-build/HarmonicTorque.fmu: $(STAMP) fmu_src/*.py fmu_src/*.c gearbox_fmu/frontend.py cosim/sources.py cosim/wind.py cosim/build_sources.py gearbox_fmu/build.py
+build/HarmonicTorque.fmu: $(STAMP) fmu_src/*.py fmu_src/*.c cosim/sources.py cosim/wind.py cosim/build_sources.py
 	$(BIN)/python -m cosim.build_sources --dest build
 
 fmu: build/GearRotorBearing.fmu build/HarmonicTorque.fmu

@@ -25,7 +25,7 @@ import scipy.linalg  # noqa: F401  (before any FMU: see the pythonfmu heap-corru
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from gearbox_fmu.build import ROOT, build_fmu
+from fmu_src.build import ROOT, build_fmu
 
 GEARBOX = ROOT / "build" / "GearRotorBearing.fmu"
 
@@ -126,7 +126,7 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=1e-9, help="communication step [s] (default 1e-9)")
     args = ap.parse_args()
     if not GEARBOX.exists():
-        raise SystemExit(f"{GEARBOX} missing: run `python -m gearbox_fmu build` first")
+        raise SystemExit(f"{GEARBOX} missing: run `python -m fmu_src build` first")
     md = read_model_description(GEARBOX)
     real_outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_src import fmu_path
 from gearbox_fmu import solve
 from gearbox_fmu.model import STATE_NAMES
 from gearbox_fmu.parameters import RPM, Parameters
@@ -29,8 +30,7 @@ from .master import Master
 from .sources import HarmonicTorque
 from .torques import connect_torque
 
-ROOT = Path(__file__).resolve().parent.parent
-GEARBOX_FMU = ROOT / "build" / "GearRotorBearing.fmu"
+GEARBOX_FMU = fmu_path("GearRotorBearing")
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from gearbox_fmu.build import build_fmu
+import fmu_src
+from fmu_src.build import build_fmu
 
-ROOT = Path(__file__).resolve().parent.parent
-FMU_SRC = ROOT / "fmu_src"
+FMU_SRC = Path(fmu_src.__file__).resolve().parent
 HERE = Path(__file__).resolve().parent
 NAMES = ("HarmonicTorque", "WindTorque", "GeneratorLoad")
 BUNDLE = "sgrbs_sources"
@@ -31,7 +31,7 @@ def _bundle(tmp: Path) -> Path:
     return pkg
 
 
-def build_sources(dest: str | Path = ROOT / "build", names: tuple[str, ...] = NAMES) -> list[Path]:
+def build_sources(dest: str | Path = fmu_src.BUILD, names: tuple[str, ...] = NAMES) -> list[Path]:
     """Build the source FMUs into the folder ``dest``; returns their paths."""
     unknown = set(names) - set(NAMES)
     if unknown:
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m cosim.build_sources", description=__doc__)
-    ap.add_argument("--dest", default=str(ROOT / "build"), help="output folder (default: build/)")
+    ap.add_argument("--dest", default=str(fmu_src.BUILD), help="output folder (default: build/)")
     args = ap.parse_args(argv)
     for path in build_sources(args.dest):
         print(path)

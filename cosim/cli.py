@@ -16,14 +16,15 @@ import math
 import sys
 from pathlib import Path
 
+from fmu_src import fmu_path
+
 #: ``gearbox-cosim --help``: plain text (the module docstring above is reST, for the API docs)
 DESCRIPTION = (
     "Co-simulation harness of the spur gear-rotor-bearing gearbox FMU: run one co-simulation "
     "with drive and load torque sources, reproduce the paper's studies, sweep parameters. "
     "Speeds in r/min (--rpm) or rad/s (--omega); SI units everywhere else."
 )
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_FMU = ROOT / "build" / "GearRotorBearing.fmu"
+DEFAULT_FMU = fmu_path("GearRotorBearing")
 LOADS = {"harmonic": 0, "region2": 1, "slip": 2}
 
 
@@ -105,7 +106,7 @@ def build_master(args: argparse.Namespace):
 
     fmu = Path(args.fmu)
     if not fmu.exists() and fmu.resolve() == DEFAULT_FMU.resolve():
-        from gearbox_fmu.build import build_gearbox
+        from fmu_src.build import build_gearbox
 
         build_gearbox(DEFAULT_FMU.parent)
     omega1 = args.omega if args.omega is not None else (args.rpm if args.rpm is not None else 500.0) * RPM

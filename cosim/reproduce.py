@@ -286,7 +286,7 @@ def main(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise SystemExit("--workers must be >= 1")
     if args.backend == "fmu" and not Path(args.fmu).exists():
-        raise SystemExit(f"{args.fmu} not found: build it with `python -m gearbox_fmu build` (or `make fmu`)")
+        raise SystemExit(f"{args.fmu} not found: build it with `python -m fmu_src build` (or `make fmu`)")
     plan = (
         tiny_plan(args.backend, args.workers)
         if args.tiny

@@ -37,12 +37,12 @@ from typing import Any
 
 import numpy as np
 
+from fmu_src import BUILD
+
 from .fmu_host import FMUHost
 from .master import Master
 from .ssd import SspComponent, SspSystem, fmu_connectors, read_ssp, type_of, write_ssp
 from .torques import harmonic_inputs
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def master_from_ssp(
@@ -155,7 +155,7 @@ def run_libcosim(path: str | Path, t_stop: float, step: float) -> dict[str, np.n
 # ------------------------------------------------------------------- the system
 def wind_gearbox_generator_ssp(
     path: str | Path,
-    build_dir: str | Path = ROOT / "build",
+    build_dir: str | Path = BUILD,
     *,
     rpm: float = 500.0,
     V_mean: float = 10.0,

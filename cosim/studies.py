@@ -25,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from fmu_src import fmu_path
 from gearbox_fmu.model import STATE_NAMES, drift_free_speed, rigid_mode_speeds
 from gearbox_fmu.parameters import RPM, Parameters
 
@@ -50,8 +51,7 @@ UNITS = {
     "theta_2": "rad",
     "theta_g": "rad",
 }
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_FMU = ROOT / "build" / "GearRotorBearing.fmu"
+DEFAULT_FMU = fmu_path("GearRotorBearing")
 
 
 @dataclass(frozen=True)
@@ -282,7 +282,7 @@ class FMURunner:
 
         self.fmu = Path(fmu)
         if not self.fmu.exists():
-            raise FileNotFoundError(f"{self.fmu}: build it with `python -m gearbox_fmu build`")
+            raise FileNotFoundError(f"{self.fmu}: build it with `python -m fmu_src build`")
         self.master = None
         self.stats: dict[str, float] = {"steps": 0, "runs": 0}
 

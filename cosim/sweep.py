@@ -390,7 +390,7 @@ def run_sweep(
     from tqdm.auto import tqdm
 
     if not Path(spec.fmu).exists() and spec.settings.backend == "fmu":
-        raise FileNotFoundError(f"{spec.fmu}: build it with `python -m gearbox_fmu build`")
+        raise FileNotFoundError(f"{spec.fmu}: build it with `python -m fmu_src build`")
     st = open_store(spec, store)
     t0 = time.perf_counter()
     with st.lock():

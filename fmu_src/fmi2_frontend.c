@@ -1,6 +1,6 @@
 /* FMI 2.0 co-simulation front end in front of pythonfmu's binary.
  *
- * Built per FMU by gearbox_fmu/build.py (system C compiler) as binaries/linux64/<id>.so; pythonfmu's
+ * Built per FMU by fmu_src/build.py (system C compiler) as binaries/linux64/<id>.so; pythonfmu's
  * own binary ships beside it as <id>.pythonfmu.so. The generated header FE_TABLE (fe_table.h)
  * holds the model identifier, the GUID, the Python recorded at build time and the variable table
  * of modelDescription.xml. This layer

@@ -1,4 +1,4 @@
-"""``python -m gearbox_fmu build [--dest DIR]``: build the gearbox FMU."""
+"""``python -m fmu_src build [--dest DIR]``: build the gearbox FMU."""
 
 import sys
 

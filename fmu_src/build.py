@@ -3,10 +3,10 @@
 pythonfmu 0.7.0 writes neither units nor ``ModelStructure/InitialUnknowns``; this module adds
 ``UnitDefinitions`` (SI base-unit exponents), a ``unit`` on every dimensional Real and the
 initial unknowns, so that fmpy's ``validate_fmu`` and other checkers accept the FMU. On Linux
-x86-64 the C front end (:mod:`gearbox_fmu.frontend`) becomes the FMU's binary, in front of
+x86-64 the C front end (:mod:`fmu_src.frontend`) becomes the FMU's binary, in front of
 pythonfmu's.
 
-``python -m gearbox_fmu build [--dest build]`` writes ``build/GearRotorBearing.fmu``.
+``python -m fmu_src build [--dest build]`` writes ``build/GearRotorBearing.fmu``.
 """
 
 from __future__ import annotations
@@ -20,11 +20,10 @@ from collections.abc import Iterable
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import frontend
+from . import BUILD, ROOT, frontend
 
-ROOT = Path(__file__).resolve().parent.parent
-FMU_SRC = ROOT / "fmu_src"
-LIBRARY = Path(__file__).resolve().parent
+FMU_SRC = Path(__file__).resolve().parent
+LIBRARY = ROOT / "gearbox_fmu"
 
 # unit -> SI base-unit exponents
 BASE_UNITS: dict[str, dict[str, int]] = {
@@ -115,7 +114,7 @@ def build_fmu(script: str | Path, dest: str | Path, project_files: Iterable[str 
         # build in a fresh interpreter instead
         import subprocess
 
-        code = ("import sys; from gearbox_fmu.build import build_fmu; "
+        code = ("import sys; from fmu_src.build import build_fmu; "
                 "build_fmu(sys.argv[1], sys.argv[2], sys.argv[4:], sys.argv[3] == '1')")
         subprocess.run([sys.executable, "-c", code, str(script), str(dest), "1" if state else "0",
                         *map(str, project_files)], check=True, cwd=str(ROOT))
@@ -144,7 +143,7 @@ def build_fmu(script: str | Path, dest: str | Path, project_files: Iterable[str 
     return dest
 
 
-def build_gearbox(dest_dir: str | Path = ROOT / "build") -> Path:
+def build_gearbox(dest_dir: str | Path = BUILD) -> Path:
     """Build ``GearRotorBearing.fmu`` (the library and its compiled kernels ship in its resources)."""
     fmu = build_fmu(FMU_SRC / "GearRotorBearing.py", Path(dest_dir) / "GearRotorBearing.fmu",
                     project_files=[LIBRARY])
@@ -155,7 +154,7 @@ def add_compiled_kernels(fmu: Path) -> Path:
     """Ship numba's kernels compiled on this machine in ``fmu`` (staged once per library version
     in ``.jit-cache`` beside it) and seed the source tree's numba cache with them
     (:mod:`gearbox_fmu.precompile`)."""
-    from .precompile import seed, ship, stage
+    from gearbox_fmu.precompile import seed, ship, stage
 
     staged = stage(fmu.parent / ".jit-cache")
     ship(fmu, staged)
@@ -166,8 +165,8 @@ def add_compiled_kernels(fmu: Path) -> Path:
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m gearbox_fmu build", description=__doc__)
-    ap.add_argument("--dest", default=str(ROOT / "build"), help="output folder (default: build/)")
+    ap = argparse.ArgumentParser(prog="python -m fmu_src build", description=__doc__)
+    ap.add_argument("--dest", default=str(BUILD), help="output folder (default: build/)")
     args = ap.parse_args(argv)
     print(build_gearbox(args.dest))
 
