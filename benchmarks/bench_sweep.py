@@ -23,7 +23,7 @@ import scipy.linalg  # noqa: F401  (before any pythonfmu FMU)
 
 def main() -> None:
     from cosim.studies import DEFAULT_FMU, Settings
-    from cosim.sweep_runner import sweep
+    from cosim.sweep import sweep
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--points", type=int, default=851, help="speeds (default 851 = 1 rad/s)")
@@ -89,7 +89,7 @@ def main() -> None:
             workers=a.workers,
             fmu=DEFAULT_FMU,
             desc=f"{backend} path",
-        )
+        ).ds
         res[backend] = time.perf_counter() - t0
         pts = float(ds.wall.sum())
         per_chunk = [float(ds.wall.where(ds.chunk_id == k).sum()) for k in range(chunks)]

@@ -35,6 +35,7 @@ import numpy as np
 from gearbox_fmu.parameters import Parameters
 
 from .studies import DEFAULT_FMU, Settings
+from .sweep_spec import UNIT_LABELS, SweepSpec, axis_values, si_unit
 
 FULL_SHAPE = (200, 100)
 QUICK_SHAPE = (24, 12)
@@ -61,7 +62,6 @@ _NT_COLOURS = ("#2166ac", "#67a9cf", "#5aae61", "#9970ab", "#35978f", "#c51b7d",
 
 def _preset(x: tuple[str, float, float, str], y: tuple[str, float, float, str]) -> Callable:
     def make(quick: bool = False, fmu: str = str(DEFAULT_FMU)):
-        from .sweep import SweepSpec, axis_values
 
         nx, ny = QUICK_SHAPE if quick else FULL_SHAPE
         axes, units = {}, {}
@@ -108,8 +108,6 @@ def motion_colours(classes: list[str]) -> list[str]:
 
 def _axis(ds, name: str) -> tuple[np.ndarray, str]:
     """Display values and label of an axis: '<description> <name> [unit]'."""
-    from .sweep import UNIT_LABELS, axis_values, si_unit
-
     units = json.loads(ds.attrs.get("display_units", "{}"))
     si = si_unit(name)
     unit = units.get(name) or {"m": "um", "N.m": "N.m"}.get(si, si)
@@ -131,7 +129,9 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None)
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.patches import Patch
 
-    dims = list(ds["status"].dims)
+    dims = [d for d in ds["status"].dims if d != "branch"]
+    if "branch" in ds["status"].dims:
+        ds = ds.isel(branch=0)
     if len(dims) != 2:
         raise ValueError(f"a class map needs a 2-D sweep, this one has axes {dims}")
     x = x or dims[0]

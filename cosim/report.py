@@ -20,6 +20,8 @@ import xarray as xr
 
 from gearbox_fmu.parameters import RPM, Parameters
 
+from .sweep_result import SweepResult
+
 REPRODUCED, DIFFERS, PARTLY, UNDECIDED = "reproduced", "differs", "partly", "undecided"
 
 #: the paper's ω ranges of each motion class (section 3.2, Fig. 7 text) [rad/s]
@@ -399,9 +401,10 @@ def case_claims(cases: dict[str, xr.Dataset]) -> list[Claim]:
     return out
 
 
-def range_table(ds: xr.Dataset, ranges, factor: float) -> list[dict]:
+def range_table(res: SweepResult, ranges, factor: float) -> list[dict]:
     """Per paper range: our classes (both branches) and the share that matches the paper's."""
-    v = ds.value.values * factor
+    ds = res.ds
+    v = res.values * factor
     rows = []
     for lo, hi, paper, note in ranges:
         sel = (v >= lo - 1e-9) & (v <= hi + 1e-9)
@@ -435,10 +438,10 @@ def range_table(ds: xr.Dataset, ranges, factor: float) -> list[dict]:
     return rows
 
 
-def our_ranges(ds: xr.Dataset, factor: float, branch: str = "up") -> list[tuple[float, float, str]]:
+def our_ranges(res: SweepResult, factor: float, branch: str = "up") -> list[tuple[float, float, str]]:
     """Contiguous ranges of one motion family (nT / quasi-periodic / chaotic) along a branch."""
-    v = ds.value.values * factor
-    c = ["nT" if _periodic(x) else x for x in ds.motion.sel(branch=branch).values]
+    v = res.values * factor
+    c = ["nT" if _periodic(x) else x for x in res.branch(branch).motion.values]
     out = []
     start = 0
     for i in range(1, len(c) + 1):
@@ -448,7 +451,7 @@ def our_ranges(ds: xr.Dataset, factor: float, branch: str = "up") -> list[tuple[
     return out
 
 
-def sweep_claims(sweeps: dict[str, xr.Dataset]) -> tuple[list[Claim], dict[str, list[dict]]]:
+def sweep_claims(sweeps: dict[str, SweepResult]) -> tuple[list[Claim], dict[str, list[dict]]]:
     claims: list[Claim] = []
     tables: dict[str, list[dict]] = {}
     spec = {
@@ -456,9 +459,10 @@ def sweep_claims(sweeps: dict[str, xr.Dataset]) -> tuple[list[Claim], dict[str, 
         "fig11": (PAPER_RANGES_ER, 1e6, "3.3", "e_r [µm]"),
         "fig15": (PAPER_RANGES_TDR, 1.0, "3.4", "T_dr [N·m]"),
     }
-    for key, ds in sweeps.items():
+    for key, res in sweeps.items():
+        ds = res.ds
         ranges, factor, sec, lab = spec[key]
-        rows = range_table(ds, ranges, factor)
+        rows = range_table(res, ranges, factor)
         tables[key] = rows
         good = [r for r in rows if r["n"]]
         n_ok = sum(r["share"] >= 0.5 for r in good)
@@ -482,7 +486,7 @@ def sweep_claims(sweeps: dict[str, xr.Dataset]) -> tuple[list[Claim], dict[str, 
         n_co = int(np.sum((diff > 0.05 * scale) | cls_diff))
         if key == "fig7":
             A = ds.A_x1.sel(order=ds.order.values[np.argmin(np.abs(ds.order.values - 20))]).max("branch")
-            w_pk = float(ds.value.values[int(np.argmax(A.values))])
+            w_pk = float(res.values[int(np.argmax(A.values))])
             ok = abs(w_pk - 330) <= 30
             claims.append(
                 Claim(
@@ -500,7 +504,7 @@ def sweep_claims(sweeps: dict[str, xr.Dataset]) -> tuple[list[Claim], dict[str, 
                     sec,
                     "Fig. 7(a)",
                     "the mesh frequency shows strong jump discontinuities",
-                    f"{n_co} of {ds.sizes['value']} speeds differ between the up and down branches "
+                    f"{n_co} of {len(res.values)} speeds differ between the up and down branches "
                     f"(class, or mean Poincaré x1 by > 5 % of its range)",
                     REPRODUCED if n_co > 0 else DIFFERS,
                     "coexisting branches show as up/down differences",
@@ -524,7 +528,7 @@ def sweep_claims(sweeps: dict[str, xr.Dataset]) -> tuple[list[Claim], dict[str, 
                 )
             )
         if key == "fig15":
-            v = ds.value.values
+            v = res.values
             first = {
                 c: (float(v[np.any(imp == c, axis=0)].min()) if np.any(imp == c) else None)
                 for c in ("I", "II", "III")
@@ -634,42 +638,29 @@ def case_figures(cases: dict[str, xr.Dataset]) -> dict[str, bytes]:
     return figs
 
 
-def sweep_figures(sweeps: dict[str, xr.Dataset]) -> dict[str, bytes]:
+def sweep_figures(sweeps: dict[str, SweepResult]) -> dict[str, bytes]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from . import plots
-    from .analysis import Bifurcation, Waterfall
 
     figs = {}
     labels = {"fig7": ("ω", "rad/s", 1.0), "fig11": ("e_r", "µm", 1e6), "fig15": ("T_dr", "N·m", 1.0)}
-    for key, ds in sweeps.items():
+    for key, res in sweeps.items():
         name, unit, factor = labels[key]
-        v = ds.value.values * factor
         fig, ax = plt.subplots(2, 2, figsize=(12, 9))
-        fr = 1.0 / ds["T"].sel(branch="up").values  # z1 = z2: T = 2π/ω1
-        order = ds.order.values
         for j, br in enumerate(("up", "down")):
-            A = ds.A_x1.sel(branch=br).values
-            f_common = order * float(np.nanmean(fr)) if key != "fig7" else order
-            wf = Waterfall(v, f_common, A, name, unit, "m", "x1", fr)
+            wf = res.waterfall(br, "x1", "order" if key == "fig7" else "Hz", name, unit, factor)
             f_max = 3 * 20 + 2  # orders: to 3 f_m (z1 = 20), the paper's range
-            plots.waterfall(wf, ax=ax[0, j], x="Hz", f_max=f_max if key == "fig7" else f_max * np.nanmean(fr))
+            f_max = f_max if key == "fig7" else f_max * np.nanmean(wf.f_r)
+            plots.waterfall(wf, ax=ax[0, j], x="Hz", f_max=f_max)
             if key == "fig7":
                 ax[0, j].set_ylabel("frequency f / f_r [1]")
             ax[0, j].set_title(f"{br} sweep: spectrum of x1")
-            P = ds.poincare.sel(branch=br, var="x1").values
-            bif = Bifurcation(
-                v,
-                list(P),
-                name,
-                unit,
-                "x1",
-                "m",
-                [str(c) for c in ds.motion.sel(branch=br).values],
-            )
+            bif = res.bifurcation(br, "x1", name, unit, factor)
+            P = np.array(bif.values, float)
             plots.bifurcation_diagram(bif, ax=ax[1, j])
             y = P[np.isfinite(P)] * 1e6  # µm, as displayed
             lo, hi = np.percentile(y, [1, 99]) if y.size else (0.0, 1.0)
@@ -705,7 +696,7 @@ def _table(rows: list[list[str]], head: list[str], classes: list[str] | None = N
     return f"<table><tr>{h}</tr>{''.join(body)}</table>"
 
 
-def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], meta: dict, out: Path) -> Path:
+def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, SweepResult], meta: dict, out: Path) -> Path:
     """Figures (PNG files and embedded), claims with verdicts, range tables: ``out/report.html``."""
     out = Path(out)
     figdir = out / "figures"
@@ -799,7 +790,7 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
         n_co = rows[0].get("coexisting", 0) if rows else 0
         parts.append(
             f"<p>Up and down branches differ (class, or mean Poincaré x1 by > 5 % of its range) at "
-            f"{n_co} of {sweeps[key].sizes['value']} values.</p>"
+            f"{n_co} of {len(sweeps[key].values)} values.</p>"
         )
         ours = our_ranges(sweeps[key], factor)
         parts.append(

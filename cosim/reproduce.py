@@ -24,10 +24,13 @@ import xarray as xr
 from gearbox_fmu.parameters import RPM, Parameters
 
 from .studies import DEFAULT_FMU, STATE_NAMES, WINDOW_VARS, PointResult, Settings, classify, run_case
+from .sweep_result import SweepResult
 
 
 @dataclass(frozen=True)
-class SweepSpec:
+class StudySweep:
+    """One of the paper's continuation sweeps: its figure, control parameter and values."""
+
     name: str  # "fig7", "fig11", "fig15"
     control: str
     values: tuple[float, ...]  # SI
@@ -40,7 +43,7 @@ class Plan:
 
     mode: str
     cases: dict[str, dict]  # case name -> Parameters changes
-    sweeps: tuple[SweepSpec, ...]
+    sweeps: tuple[StudySweep, ...]
     case_settings: Settings
     sweep_settings: Settings
     n_chunks: int = 2
@@ -87,9 +90,9 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             backend=backend,
         )
         sweeps = (
-            SweepSpec("fig7", "omega1", _grid(50, 900, 10)),
-            SweepSpec("fig11", "er", _grid(10e-6, 500e-6, 20e-6)),
-            SweepSpec("fig15", "Tdr", _grid(0, 900, 50)),
+            StudySweep("fig7", "omega1", _grid(50, 900, 10)),
+            StudySweep("fig11", "er", _grid(10e-6, 500e-6, 20e-6)),
+            StudySweep("fig15", "Tdr", _grid(0, 900, 50)),
         )
     else:
         cs = Settings(
@@ -110,9 +113,9 @@ def make_plan(quick: bool, backend: str = "fmu", workers: int = 2) -> Plan:
             backend=backend,
         )
         sweeps = (
-            SweepSpec("fig7", "omega1", _grid(50, 900, 1)),
-            SweepSpec("fig11", "er", _grid(10e-6, 500e-6, 1e-6)),
-            SweepSpec("fig15", "Tdr", _grid(0, 900, 5)),
+            StudySweep("fig7", "omega1", _grid(50, 900, 1)),
+            StudySweep("fig11", "er", _grid(10e-6, 500e-6, 1e-6)),
+            StudySweep("fig15", "Tdr", _grid(0, 900, 5)),
         )
     return Plan("quick" if quick else "full", CASES, sweeps, cs, ss, workers=workers)
 
@@ -137,9 +140,9 @@ def tiny_plan(backend: str = "fmu", workers: int = 2) -> Plan:
         backend=backend,
     )
     sweeps = (
-        SweepSpec("fig7", "omega1", (300.0, 400.0, 500.0, 600.0)),
-        SweepSpec("fig11", "er", (20e-6, 80e-6)),
-        SweepSpec("fig15", "Tdr", (100.0, 500.0)),
+        StudySweep("fig7", "omega1", (300.0, 400.0, 500.0, 600.0)),
+        StudySweep("fig11", "er", (20e-6, 80e-6)),
+        StudySweep("fig15", "Tdr", (100.0, 500.0)),
     )
     cases = {k: CASES[k] for k in ("500rpm", "5000rpm", "er20", "er80", "Tdr100", "Tdr500")}
     return Plan("tiny", cases, sweeps, cs, ss, workers=workers)
@@ -171,55 +174,68 @@ def case_dataset(name: str, r: PointResult, cls: dict, st: Settings) -> xr.Datas
     )
 
 
-def run_case_task(task: tuple, progress=None) -> tuple[str, xr.Dataset]:
-    """One operating point in a worker (its runner reused): (name, Dataset)."""
-    from .sweep_runner import _runner
+def run_case_task(task: tuple, emit) -> None:
+    """One operating point in a worker (its runner reused): emits (name, Dataset)."""
+    from .sweep_tasks import runner
 
     name, changes, settings, fmu = task
     st = Settings(**settings)
     p = Parameters().replace(**changes)
-    r = run_case(_runner(st, fmu), p, st)
-    ds = case_dataset(name, r, classify(r, st), st)
-    if progress is not None:
-        progress.put(1)
-    return name, ds
+    r = run_case(runner(st, fmu), p, st)
+    emit((name, case_dataset(name, r, classify(r, st), st)))
 
 
 def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = True) -> dict:
-    """Run everything in ``plan`` on one pool of workers, save data under ``out/data``."""
+    """Run everything in ``plan`` on one executor, save data under ``out/data``.
+
+    The sweeps' points go to resumable stores under ``out/data/stores`` (a killed reproduction
+    run again with the same plan computes only the missing points); each sweep is also written
+    as one netCDF file, ``out/data/sweep_<figure>_<control>.nc``.
+    """
     from tqdm.auto import tqdm
 
-    from .sweep_runner import Workers, close_runner, save, sweep
+    from .executor import Executor
+    from .store import write_netcdf
+    from .sweep import sweep
+    from .sweep_tasks import close_runner
 
     data = out / "data"
     data.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    sweeps: dict[str, xr.Dataset] = {}
-    with Workers(plan.workers) as pool:
+    sweeps: dict[str, SweepResult] = {}
+    cases: dict[str, xr.Dataset] = {}
+    with Executor(plan.workers if plan.workers > 1 else 0) as ex:
         tasks = [(n, ch, plan.case_settings.as_dict(), str(fmu)) for n, ch in plan.cases.items()]
         bar = tqdm(total=len(tasks), desc="operating points", unit="case", disable=not progress)
-        cases = dict(pool.map_tasks(run_case_task, tasks, [1] * len(tasks), bar))
+
+        def got_case(_: int, item: tuple) -> None:
+            cases[item[0]] = item[1]
+            bar.update(1)
+
+        ex.run(run_case_task, tasks, got_case, key="case")
         bar.close()
+        cases = {n: cases[n] for n in plan.cases}
         for name, ds in cases.items():
-            save(ds, data / f"case_{name}.nc")
+            write_netcdf(ds, data / f"case_{name}.nc")
         timings["operating points"] = time.perf_counter() - t0
         for sp in plan.sweeps:
             ta = time.perf_counter()
-            ds = sweep(
+            res = sweep(
                 sp.control,
                 sp.values,
                 Parameters().replace(**sp.base),
                 plan.sweep_settings,
                 n_chunks=plan.n_chunks,
-                workers=pool,
+                workers=ex,
                 fmu=fmu,
                 progress=progress,
                 desc=f"{sp.name}: {sp.control} up/down",
+                store=data / "stores" / sp.name,
             )
-            ds.attrs["figure"] = sp.name
-            sweeps[sp.name] = ds
-            save(ds, data / f"sweep_{sp.name}_{sp.control}.nc")
+            res.ds.attrs["figure"] = sp.name
+            sweeps[sp.name] = res
+            res.save(data / f"sweep_{sp.name}_{sp.control}.nc")
             timings[f"sweep {sp.name}"] = time.perf_counter() - ta
     close_runner()
     timings["total"] = time.perf_counter() - t0
@@ -236,8 +252,8 @@ def report_only(out: Path) -> int:
     cases = {p.stem[5:]: xr.load_dataset(p) for p in sorted(data.glob("case_*.nc"))}
     sweeps = {}
     for p in sorted(data.glob("sweep_*.nc")):
-        ds = xr.load_dataset(p)
-        sweeps[ds.attrs["figure"]] = ds
+        res = SweepResult.load(p)
+        sweeps[res.ds.attrs["figure"]] = res
     meta = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
     print(f"report: {write_report(cases, sweeps, meta, out)}")
     return 0
@@ -277,8 +293,6 @@ def _add_args(ap: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import scipy.linalg  # noqa: F401  (before any pythonfmu FMU)
-
     from .report import write_report
 
     if getattr(args, "report_only", False):

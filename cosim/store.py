@@ -3,7 +3,9 @@
 Layout of a store folder::
 
     manifest.json        the sweep definition (axes, base parameters, settings) and its SHA-256
+    points.sha256        the manifest's checksum log: the SHA-256 of every point file (sha256sum format)
     points/00000042.nc   one operating point (flat C-order index 42 of the grid), netCDF-4 (HDF5)
+    consolidated.nc      all points on the grid (a cache of Store.load)
     .lock                held (flock) by the process running the sweep
 
 Why files per point rather than one netCDF file: netCDF/HDF5 files cannot be appended safely
@@ -14,7 +16,12 @@ on POSIX): a point file either exists complete or does not exist, so a killed sw
 most the points in flight and a restart skips every stored point. Only the process that
 runs the sweep writes (workers return results to it), so a Dask cluster needs no shared
 store. :meth:`Store.load` consolidates the points into one :class:`xarray.Dataset` on the
-grid (missing points: ``status = "missing"``).
+grid (missing points: ``status = "missing"``); :data:`SCHEMA` declares its fields once.
+
+Integrity: a point file's checksum is logged (appended, fsync'ed) before the file is renamed into
+place; :meth:`Store.verify` (run when a sweep resumes and when a store is loaded) checks every
+file, moves a truncated, zeroed, corrupted or altered one aside (``*.bad``), names it, and the
+point counts as missing, so the resumed sweep recomputes it.
 
 A store written by another sweep definition (different hash) is refused with
 :class:`StoreMismatchError`, naming what differs.
@@ -23,7 +30,9 @@ A store written by another sweep definition (different hash) is refused with
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
+import hashlib
 import json
 import os
 import re
@@ -35,32 +44,80 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-FORMAT = "gearbox-cosim sweep store 1"
+FORMAT = "gearbox-cosim sweep store 2"
 _POINT = re.compile(r"^(\d{8})\.nc$")
-#: scalar indicators of a point (float; NaN when failed or not computed)
-FLOATS = ("k01", "d2", "lle", "delta_max", "delta_min", "wall", "t_start")
-INTS = ("n", "n_clusters")
-STRINGS = ("status", "error", "motion", "impact", "contact", "reason", "worker", "library")
-UNITS = {"delta_max": "m", "delta_min": "m", "wall": "s", "lle": "1/s", "t_start": "s"}
-DESCRIPTIONS = {
-    "status": "ok, failed (error holds the message) or missing (not computed yet)",
-    "error": "error message of a failed point",
-    "motion": "motion class: nT, quasi-periodic, chaotic, undecided or failed",
-    "n": "Poincaré period n of an nT motion (-1: none <= 32)",
-    "n_clusters": "distinct Poincaré points (capped at 33)",
-    "impact": "paper's impact class (section 2.1): I none, II single-sided, III double-sided",
-    "contact": "contact reading of delta over the window",
-    "reason": "why that motion class",
-    "k01": "0-1 test K on delta at the Poincaré sections",
-    "d2": "correlation dimension of the Poincaré section",
-    "lle": "largest Lyapunov exponent (NaN: not computed)",
-    "delta_max": "max of delta (eq. 4) over the window",
-    "delta_min": "min of delta (eq. 4) over the window",
-    "wall": "wall time of the point",
-    "t_start": "start time of the point (POSIX time, the worker's clock)",
-    "worker": "host:pid of the process that computed the point",
-    "library": "folder of the gearbox_fmu package the worker imported",
+CHECKSUMS = "points.sha256"
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a point record: kind ('float', 'int', 'str' or 'array'), extra dims, unit, meaning."""
+
+    kind: str
+    description: str
+    unit: str | None = None
+    dims: tuple[str, ...] = ()
+
+
+#: The schema of a sweep point, declared once: what a task's record holds, what a point file and
+#: the consolidated Dataset store (float NaN, int -1, str "" when failed or not computed).
+SCHEMA: dict[str, Field] = {
+    "status": Field("str", "ok, failed (error holds the message) or missing (not computed yet)"),
+    "error": Field("str", "error message of a failed point"),
+    "motion": Field("str", "motion class: nT, quasi-periodic, chaotic, undecided or failed"),
+    "impact": Field("str", "paper's impact class (section 2.1): I none, II single-sided, III double-sided"),
+    "contact": Field("str", "contact reading of delta over the window"),
+    "reason": Field("str", "why that motion class"),
+    "worker": Field("str", "host:pid of the process that computed the point"),
+    "library": Field("str", "folder of the gearbox_fmu package the worker imported"),
+    "n": Field("int", "Poincaré period n of an nT motion (-1: none <= 32)"),
+    "n_clusters": Field("int", "distinct Poincaré points (capped at 33)"),
+    "chunk_id": Field("int", "continuation chunk of the branch (-1: independent point)"),
+    "position": Field("int", "position in its chunk (0: started from the equilibrium)"),
+    "k01": Field("float", "0-1 test K on delta at the Poincaré sections"),
+    "d2": Field("float", "correlation dimension of the Poincaré section"),
+    "lle": Field("float", "largest Lyapunov exponent (library period map; NaN: not computed)", "1/s"),
+    "delta_max": Field("float", "max of delta (eq. 4) from the first to the last Poincaré instant", "m"),
+    "delta_min": Field("float", "min of delta (eq. 4) from the first to the last Poincaré instant", "m"),
+    "T": Field("float", "forcing period 2 pi / omega1", "s"),
+    "wall": Field("float", "wall time of the point (simulation and analysis)", "s"),
+    "t_start": Field("float", "start time of the point (POSIX time, the worker's clock)", "s"),
+    "poincare": Field("array", "state and delta at t = kT after the transient (SI)", None, ("k", "var")),
+    "y0": Field("array", "initial state of the point (read back from the FMU at t = 0)", None, ("state",)),
+    "y_end": Field("array", "state at the point's last multiple of T", None, ("state",)),
 }
+#: a kept spectrum: field "A_<signal>" on the dim "order"
+SPECTRUM = Field(
+    "array",
+    "amplitude spectrum of {name} over the window (Hann, amplitude-corrected), frequency = order x f_r",
+    None,
+    ("order",),
+)
+_FILL = {"float": np.nan, "int": -1, "str": ""}
+
+
+def fields(spectra: list[str] | tuple[str, ...] = ()) -> dict[str, Field]:
+    """The schema of a sweep that keeps the spectra of ``spectra``."""
+    from .studies import UNITS
+
+    out = dict(SCHEMA)
+    for n in spectra:
+        out["A_" + n] = dataclasses.replace(
+            SPECTRUM, description=SPECTRUM.description.format(name=n), unit=UNITS.get(n, "1")
+        )
+    return out
+
+
+def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
+    """Write ``ds`` as netCDF-4 (h5netcdf) to ``path``, atomically (temporary file, fsync, rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    ds.to_netcdf(tmp, engine="h5netcdf")
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
 
 
 def _plain(v: Any) -> Any:
@@ -200,62 +257,127 @@ class Store:
                 n += 1
         return n
 
+    # ------------------------------------------------------------------ checksums
+    def checksums(self) -> dict[str, str]:
+        """{point file name: SHA-256} from the manifest's checksum log (the last entry of a name wins).
+
+        The log (``points.sha256``, the format of ``sha256sum``) is appended and fsync'ed before a
+        point file is renamed into place; a torn last line (a kill in the middle) is ignored.
+        """
+        out: dict[str, str] = {}
+        path = self.path / CHECKSUMS
+        if not path.exists():
+            return out
+        for line in path.read_text(errors="replace").splitlines():
+            parts = line.split()
+            if len(parts) == 2 and len(parts[0]) == 64 and parts[1].startswith("points/"):
+                out[parts[1][7:]] = parts[0]
+        return out
+
+    def _log_checksum(self, name: str, digest: str) -> None:
+        fd = os.open(self.path / CHECKSUMS, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, f"{digest}  points/{name}\n".encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def verify(self) -> list[tuple[str, str]]:
+        """Check every point file against its checksum; move the bad ones aside (``*.bad``).
+
+        Returns (file name, what is wrong) of each bad file: missing checksum, checksum mismatch
+        (truncated, zeroed, corrupted or altered), unreadable. Its point is then missing, so a
+        sweep on this store recomputes it.
+        """
+        sums = self.checksums()
+        bad = []
+        for e in sorted(os.scandir(self.path / "points"), key=lambda e: e.name):
+            if not _POINT.match(e.name):
+                continue
+            want = sums.get(e.name)
+            if want is None:
+                why = "no checksum in the manifest"
+            else:
+                got = _sha256(Path(e.path))
+                why = "" if got == want else (
+                    f"checksum mismatch ({e.stat().st_size} bytes): truncated, corrupted or altered"
+                )
+            if why:
+                os.replace(e.path, e.path + ".bad")
+                bad.append((e.name, why))
+        return bad
+
+    # ------------------------------------------------------------------ points
     def write_point(self, rec: dict) -> Path:
-        """Write one point record (see cosim.sweep.compute_point) atomically."""
+        """Write one point record (:data:`SCHEMA` fields, ``index``, ``params``) atomically, checksum
+        logged first."""
         i = int(rec["index"])
         if not 0 <= i < self.n_points:
             raise IndexError(f"point index {i} outside the grid of {self.n_points} points")
         attrs: dict[str, Any] = {"index": i, "hash": self.digest}
-        for k in STRINGS:
-            attrs[k] = str(rec.get(k, ""))
-        for k in FLOATS:
-            attrs[k] = float(rec.get(k, np.nan))
-        for k in INTS:
-            attrs[k] = int(rec.get(k, -1))
+        dv = {}
+        for k, f in fields(self.spec.get("spectra", ())).items():
+            if f.kind == "array":
+                if rec.get(k) is not None:
+                    dv[k] = (f.dims, np.asarray(rec[k], float))
+            elif f.kind == "str":
+                attrs[k] = str(rec.get(k, ""))
+            else:
+                attrs[k] = (float if f.kind == "float" else int)(rec.get(k, _FILL[f.kind]))
         for k, v in rec["params"].items():
             attrs["param." + k] = v
-        dv = {}
-        if rec.get("poincare") is not None:
-            dv["poincare"] = (("k", "var"), np.asarray(rec["poincare"], float))
-            dv["y_end"] = (("state",), np.asarray(rec["y_end"], float))
-        ds = xr.Dataset(dv, attrs=attrs)
         dest = self.point_path(i)
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
-        ds.to_netcdf(tmp, engine="h5netcdf")
+        xr.Dataset(dv, attrs=attrs).to_netcdf(tmp, engine="h5netcdf")
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+        self._log_checksum(dest.name, _sha256(tmp))
         os.replace(tmp, dest)
         _fsync_dir(dest.parent)
         return dest
 
     def read_point(self, index: int) -> dict:
-        """One stored point: its attributes, and 'poincare' / 'y_end' arrays (None if failed)."""
+        """One stored point: its attributes, and its arrays (None where absent, e.g. failed)."""
         import h5py  # a netCDF-4 file is an HDF5 file; h5py reads one ~4x faster than h5netcdf
 
         with h5py.File(self.point_path(index), "r") as f:
             rec = {k: _plain(v) for k, v in f.attrs.items()}
-            for k in ("poincare", "y_end"):
-                rec[k] = f[k][...] if k in f else None
+            for k, fl in fields(self.spec.get("spectra", ())).items():
+                if fl.kind == "array":
+                    rec[k] = f[k][...] if k in f else None
         return rec
+
+    def end_state(self, index: int):
+        """The stored end state of a point (None if it failed)."""
+        return self.read_point(index)["y_end"]
 
     # ------------------------------------------------------------------ consolidate
     def load(self, cache: bool = True) -> xr.Dataset:
-        """All stored points as one Dataset on the grid (dims: the axes; missing points marked).
+        """All stored points as one Dataset on the grid (dims: the sweep's; missing points marked).
 
-        With ``cache``, the Dataset is also kept in ``consolidated.nc`` and reused while the
-        number of stored points is unchanged (points are only ever added, never rewritten).
+        Point files that fail their checksum are left out (and moved aside, see :meth:`verify`),
+        with a warning naming them. With ``cache``, the Dataset is also kept in ``consolidated.nc``
+        and reused while the checksum log is unchanged.
         """
+        import warnings
+
+        for name, why in self.verify():
+            warnings.warn(f"{self.path / 'points' / name}: {why}; left out (recomputed by a resumed sweep)",
+                          stacklevel=2)
         done = self.done()
+        log = self.path / CHECKSUMS
+        key = _sha256(log) if log.exists() else ""
         cpath = self.path / "consolidated.nc"
         if cache and cpath.exists():
             ds = xr.load_dataset(cpath, engine="h5netcdf")
-            if ds.attrs.get("sweep_hash") == self.digest and int(ds.attrs.get("n_stored", -1)) == len(done):
+            if ds.attrs.get("sweep_hash") == self.digest and ds.attrs.get("checksums") == key and int(
+                ds.attrs.get("n_stored", -1)
+            ) == len(done):
                 return ds
         ds = self._consolidate(done)
+        ds.attrs["checksums"] = key
         if cache:
-            tmp = cpath.with_name(f".{cpath.name}.{os.getpid()}.tmp")
-            ds.to_netcdf(tmp, engine="h5netcdf")
-            os.replace(tmp, cpath)
+            write_netcdf(ds, cpath)
         return ds
 
     def _consolidate(self, done: set[int]) -> xr.Dataset:
@@ -263,68 +385,75 @@ class Store:
 
         from .studies import POINCARE_VARS
 
-        axes = self.spec["axes"]
-        names = [a["name"] for a in axes]
+        spec = self.spec
+        axes = spec["axes"]
+        dims = tuple(spec.get("dims") or [a["name"] for a in axes])
         shape = self.shape
-        nP = int(self.spec["settings"]["n_poincare"])
-        fl = {k: np.full(shape, np.nan) for k in FLOATS}
-        it = {k: np.full(shape, -1, dtype=np.int64) for k in INTS}
-        st = {k: np.full(shape, "", dtype=object) for k in STRINGS}
-        st["status"][...] = "missing"
-        st["motion"][...] = "missing"
-        P = np.full(shape + (nP, len(POINCARE_VARS)), np.nan)
-        Y = np.full(shape + (len(STATE_NAMES),), np.nan)
-        for i in sorted(done):
-            rec = self.read_point(i)
+        schema = fields(spec.get("spectra", ()))
+        sizes = {"k": int(spec["settings"]["n_poincare"]), "var": len(POINCARE_VARS),
+                 "state": len(STATE_NAMES)}
+        recs = {i: self.read_point(i) for i in sorted(done)}
+        spectra = [k for k, f in schema.items() if "order" in f.dims]
+        sizes["order"] = max(
+            [len(r[k]) for r in recs.values() for k in spectra if r.get(k) is not None], default=0
+        )
+        data: dict[str, np.ndarray] = {}
+        for k, f in schema.items():
+            if f.kind == "array":
+                data[k] = np.full(shape + tuple(sizes[d] for d in f.dims), np.nan)
+            else:
+                dtype = {"float": float, "int": np.int64, "str": object}[f.kind]
+                data[k] = np.full(shape, _FILL[f.kind], dtype=dtype)
+        data["status"][...] = "missing"
+        data["motion"][...] = "missing"
+        for i, rec in recs.items():
             if rec.get("hash") != self.digest:
                 raise StoreMismatchError(f"{self.point_path(i)} belongs to another sweep definition")
             ix = np.unravel_index(i, shape)
-            for k in FLOATS:
-                fl[k][ix] = rec.get(k, np.nan)
-            for k in INTS:
-                it[k][ix] = rec.get(k, -1)
-            for k in STRINGS:
-                st[k][ix] = rec.get(k, "")
-            if rec["poincare"] is not None:
-                P[ix] = rec["poincare"]
-                Y[ix] = rec["y_end"]
-        dims = tuple(names)
-
-        def attrs(k):
-            a = {"description": DESCRIPTIONS.get(k, k)}
-            if k in UNITS:
-                a["units"] = UNITS[k]
-            return a
-
+            for k, f in schema.items():
+                v = rec.get(k)
+                if f.kind != "array":
+                    data[k][ix] = _FILL[f.kind] if v is None else v
+                elif v is not None:
+                    data[k][ix][tuple(slice(0, n) for n in np.shape(v))] = v
         dv: dict[str, Any] = {}
-        for k in STRINGS:
-            dv[k] = (dims, st[k].astype(str), attrs(k))
-        for k in INTS:
-            dv[k] = (dims, it[k], attrs(k))
-        for k in FLOATS:
-            dv[k] = (dims, fl[k], attrs(k))
-        dv["poincare"] = (
-            dims + ("k", "var"),
-            P,
-            {"description": "state and delta at t = kT after the transient (SI)"},
-        )
-        dv["y_end"] = (dims + ("state",), Y, {"description": "state at the point's last multiple of T"})
+        for k, f in schema.items():
+            a = {"description": f.description, **({"units": f.unit} if f.unit else {})}
+            dv[k] = (dims + f.dims, data[k].astype(str) if f.kind == "str" else data[k], a)
         coords: dict[str, Any] = {
-            a["name"]: (
-                a["name"],
-                np.asarray(a["values"], float),
-                {"units": a["unit"], "long_name": a["name"]},
-            )
+            a["name"]: (a["name"], np.asarray(a["values"], float),
+                        {"units": a["unit"], "long_name": a["name"]})
             for a in axes
         }
-        coords.update(k=np.arange(nP), var=list(POINCARE_VARS), state=list(STATE_NAMES))
+        if "branch" in dims:
+            coords["branch"] = list(spec["branches"])
+        coords.update(k=np.arange(sizes["k"]), var=list(POINCARE_VARS), state=list(STATE_NAMES))
+        if spectra:
+            n_window = int(spec["settings"]["n_window"])
+            coords["order"] = ("order", np.arange(sizes["order"]) / n_window, {"description": "f / f_r"})
+        method = (
+            f"up/down continuation along {spec['continuation']} in {spec['n_chunks']} chunk(s) per row and "
+            "branch; each chunk's first point starts at the spec's equilibrium"
+            if spec.get("continuation")
+            else "independent points, each from the spec's equilibrium initial state (init_mode 0)"
+        )
+        names = [a["name"] for a in axes]
         gattrs = {
             "sweep_hash": self.digest,
             "n_stored": len(done),
             "store": str(self.path),
-            "method": "independent points, each from the spec's equilibrium initial state (init_mode 0)",
-            "display_units": json.dumps(self.spec.get("display_units", {})),
-            **{f"settings.{k}": v for k, v in self.spec["settings"].items() if not isinstance(v, bool)},
-            **{f"param.{k}": v for k, v in self.spec["base"].items() if k not in names},
+            "method": method,
+            "continuation": spec.get("continuation") or "",
+            "display_units": json.dumps(spec.get("display_units", {})),
+            **{f"settings.{k}": (int(v) if isinstance(v, bool) else v) for k, v in spec["settings"].items()},
+            **{f"param.{k}": v for k, v in spec["base"].items() if k not in names},
         }
         return xr.Dataset(dv, coords=coords, attrs=gattrs)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -72,8 +72,18 @@ class Settings:
     backend: str = "fmu"  # "fmu" or "library"
 
     def __post_init__(self) -> None:
-        if not (self.t_transient >= 0 and self.t_transient_cont >= 0):
-            raise ValueError("transients must be >= 0 s")
+        for name in ("t_transient", "t_transient_cont", "h_max", "tol"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"settings.{name} = {v!r}: must be a finite number")
+        for name in ("t_transient", "t_transient_cont"):
+            if not 0 <= getattr(self, name) <= 1e4:
+                raise ValueError(f"settings.{name} = {getattr(self, name)!r} s: must be in [0, 1e4] s")
+        if not 1e-8 <= self.h_max <= 1e-3:
+            raise ValueError(f"settings.h_max = {self.h_max!r} s: the step bound must be in [1e-8, 1e-3] s")
+        for name in ("n_poincare", "n_window", "samples_per_T", "steps_per_T", "lle_periods"):
+            if not 0 <= getattr(self, name) <= 100_000:
+                raise ValueError(f"settings.{name} = {getattr(self, name)!r}: must be in [0, 100000]")
         if self.n_poincare < 1 or self.n_window < 1 or self.n_window > self.n_poincare:
             raise ValueError(f"need 1 <= n_window ({self.n_window}) <= n_poincare ({self.n_poincare})")
         if self.samples_per_T < 8 or self.steps_per_T < 1:
@@ -278,8 +288,6 @@ class FMURunner:
     """
 
     def __init__(self, fmu: str | Path = DEFAULT_FMU) -> None:
-        import scipy.linalg  # noqa: F401  (pythonfmu heap issue: load libgfortran in the host first)
-
         self.fmu = Path(fmu)
         if not self.fmu.exists():
             raise FileNotFoundError(f"{self.fmu}: build it with `python -m gearbox_fmu build`")

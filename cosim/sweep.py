@@ -1,251 +1,45 @@
-"""Sweeps at scale: 1-D or 2-D grids of independent operating points, local or on Dask, resumable.
+"""The sweep engine: compute a :class:`~cosim.sweep_spec.SweepSpec` into a resumable store.
 
-A :class:`SweepSpec` names one or more axes (any :class:`~gearbox_fmu.parameters.Parameters`
-field: FMU parameters such as ``er``, ``b``, ``cm`` and the harmonic sources' settings
-``Tdr``, ``Tgr``, ``Tdm``, ... with ``omega1`` for both), SI values, the base parameters and the
-:class:`~cosim.studies.Settings` of a point (transient, Poincaré periods, steps). Units other
-than SI (r/min, µm, kN·m, ...) are converted at the edge by :func:`axis_values`.
+A sweep is a list of tasks (:meth:`SweepSpec.tasks`: one independent point, or one continuation
+chunk run up or down), run by one :class:`cosim.executor.Executor` (a local 'spawn' process
+pool of ``workers`` processes by default, this process with ``workers=0``, a Dask cluster when
+``scheduler`` is given) into one :class:`cosim.store.Store`: every point is written, with its
+checksum, as soon as its worker has it, by the calling process only. A killed sweep restarted
+with the same spec and store verifies the stored points (a bad file is named, moved aside and
+recomputed) and computes only what is missing; a continuation chunk resumes after its last
+stored point, from that point's end state (the same numbers as an uninterrupted run). A point
+that fails (e.g. a :class:`cosim.master.CosimError` of a diverging FMU, or parameters the model
+refuses) is stored with ``status = "failed"`` and its message, and the sweep goes on. One tqdm
+bar counts the points of the whole sweep (points/s, time left, failed).
 
-Points are **independent**: every point starts at the spec's equilibrium initial state
-(FMU ``init_mode`` 0: static equilibrium and drift-free rigid-body speed) and runs
-``Settings.t_transient`` before its Poincaré periods (:func:`cosim.studies.run_case`). No
-continuation from a neighbour, so coexisting branches are not followed: that is the 1-D up/down
-engine :mod:`cosim.sweep_runner`. Each point runs the gearbox FMU with harmonic torque sources
-through :class:`cosim.master.Master` (:class:`cosim.studies.FMURunner`); a worker process keeps
-one FMU instance and resets it for every point (``Master.reset``).
-
-Where points run (:func:`run_sweep`): a local process pool ('spawn' context, ``workers``
-processes, default 2); or a Dask distributed cluster when ``scheduler`` is given (an address
-such as ``tcp://host:8786`` or a ``distributed.Client``; the workers need this project
-installed and the FMU at the same path). ``workers=0`` runs the points in this process.
-
-Results go to a :class:`cosim.store.Store` as each point completes, written only by the
-calling process; a killed sweep restarted with the same spec and store computes only the
-missing points. A point that fails (e.g. a :class:`cosim.master.CosimError` of a diverging
-FMU, or parameters the model refuses) is stored with ``status = "failed"`` and its message,
-and the sweep goes on. A tqdm bar counts done / failed / remaining points.
+Each point runs the gearbox FMU with harmonic torque sources through :class:`cosim.master.Master`
+(:class:`cosim.studies.FMURunner`); a worker keeps one FMU instance and resets it for every point.
+The result: :class:`cosim.sweep_result.SweepResult` (``run_sweep(...).result()``).
 """
 
 from __future__ import annotations
 
 import argparse
-import atexit
 import contextlib
 import dataclasses
-import hashlib
-import json
-import math
-import os
-import socket
 import sys
+import tempfile
 import time
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gearbox_fmu.parameters import RPM, Parameters
+from gearbox_fmu.parameters import Parameters
 
+from .executor import Executor
 from .store import Store
-from .studies import DEFAULT_FMU, Settings
-
-#: unit conversions at the edge: unit -> (SI unit, factor to SI)
-UNIT_FACTORS: dict[str, tuple[str, float]] = {
-    "rad/s": ("rad/s", 1.0),
-    "rpm": ("rad/s", RPM),
-    "r/min": ("rad/s", RPM),
-    "m": ("m", 1.0),
-    "mm": ("m", 1e-3),
-    "um": ("m", 1e-6),
-    "µm": ("m", 1e-6),
-    "N.m": ("N.m", 1.0),
-    "N·m": ("N.m", 1.0),
-    "Nm": ("N.m", 1.0),
-    "kN.m": ("N.m", 1e3),
-    "N/m": ("N/m", 1.0),
-    "N.s/m": ("N.s/m", 1.0),
-    "rad": ("rad", 1.0),
-    "deg": ("rad", math.pi / 180),
-}
-#: display label of a unit on plot axes
-UNIT_LABELS = {"um": "µm", "rpm": "r/min", "N.m": "N·m", "Nm": "N·m", "kN.m": "kN·m"}
-_FIELDS = {f.name: f for f in dataclasses.fields(Parameters)}
+from .studies import CONTROLS, DEFAULT_FMU, Settings
+from .sweep_spec import BRANCHES, MAX_POINTS, UNIT_FACTORS, SweepSpec, axis_values, si_unit
+from .sweep_tasks import run_task
 
 
-def si_unit(name: str) -> str:
-    """The SI unit of parameter ``name`` (KeyError naming the valid ones if unknown)."""
-    if name not in _FIELDS:
-        raise KeyError(f"unknown sweep axis {name!r}: one of the Parameters fields {', '.join(_FIELDS)}")
-    return _FIELDS[name].metadata["unit"]
-
-
-def axis_values(name: str, values: Iterable[float], unit: str | None = None) -> tuple[float, ...]:
-    """``values`` of parameter ``name`` given in ``unit`` (default SI), converted to SI."""
-    si = si_unit(name)
-    if unit is None or unit == si:
-        f = 1.0
-    else:
-        if unit not in UNIT_FACTORS:
-            raise ValueError(f"unknown unit {unit!r}; one of {', '.join(UNIT_FACTORS)}")
-        u_si, f = UNIT_FACTORS[unit]
-        if u_si != si:
-            raise ValueError(f"unit {unit!r} is a unit of {u_si}, but {name} is in {si}")
-    return tuple(float(v) * f for v in values)
-
-
-@dataclass(frozen=True)
-class SweepSpec:
-    """A grid of independent operating points.
-
-    ``axes``: {parameter name: SI values} in grid order (the first axis varies slowest);
-    ``base``: parameters of every point before the axes are applied; ``settings``: the point's
-    simulation (``t_transient`` from equilibrium, ``n_poincare`` periods, steps, ``h_max``);
-    ``display_units``: {axis: unit} used by plots only (not part of the definition's hash).
-    """
-
-    axes: Mapping[str, tuple[float, ...]]
-    base: Parameters = field(default_factory=Parameters)
-    settings: Settings = field(default_factory=Settings)
-    fmu: str = str(DEFAULT_FMU)
-    display_units: Mapping[str, str] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if not self.axes:
-            raise ValueError("a sweep needs at least one axis")
-        axes = {}
-        for name, vals in self.axes.items():
-            si_unit(name)
-            v = np.atleast_1d(np.asarray(vals, float))
-            if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
-                raise ValueError(f"axis {name!r}: values must be a non-empty 1-D list of finite numbers")
-            if len(np.unique(v)) != v.size:
-                raise ValueError(f"axis {name!r}: values repeat")
-            if _FIELDS[name].type in (int, "int") and not np.all(v == np.round(v)):
-                raise ValueError(f"axis {name!r}: an integer parameter needs integer values")
-            axes[name] = tuple(float(x) for x in v)
-        object.__setattr__(self, "axes", axes)
-        for k, u in self.display_units.items():
-            if k not in axes:
-                raise KeyError(f"display unit for {k!r}, which is not an axis")
-            axis_values(k, [1.0], u)  # checks the unit fits
-        if self.settings.backend not in ("fmu", "library"):
-            raise ValueError(f"backend {self.settings.backend!r}")
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(self.axes)
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return tuple(len(v) for v in self.axes.values())
-
-    @property
-    def n_points(self) -> int:
-        return int(np.prod(self.shape))
-
-    def point(self, index: int) -> dict[str, float]:
-        """Axis values (SI) of the point with flat C-order ``index``."""
-        ix = np.unravel_index(index, self.shape)
-        return {n: self.axes[n][i] for n, i in zip(self.names, ix, strict=True)}
-
-    def params(self, index: int) -> dict[str, float]:
-        """All parameter values of a point (not validated: a refused value fails the point)."""
-        d = self.base.as_dict()
-        for n, v in self.point(index).items():
-            d[n] = int(round(v)) if isinstance(d[n], int) else v
-        return d
-
-    def definition(self) -> dict:
-        """What defines the results (the hash covers it): axes, base parameters, settings, FMU name."""
-        return {
-            "axes": [{"name": n, "values": list(v), "unit": si_unit(n)} for n, v in self.axes.items()],
-            "base": self.base.as_dict(),
-            "settings": self.settings.as_dict(),
-            "fmu": Path(self.fmu).name,
-            "display_units": dict(self.display_units),
-        }
-
-    def digest(self) -> str:
-        d = self.definition()
-        d.pop("display_units")
-        d["axes"] = [{**a, "values": [float(x).hex() for x in a["values"]]} for a in d["axes"]]
-        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
-
-
-# ------------------------------------------------------------------ one point (in a worker)
-_RUNNER: Any = None
-_RUNNER_KEY: tuple | None = None
-
-
-def _close_runner() -> None:
-    global _RUNNER, _RUNNER_KEY
-    if _RUNNER is not None:
-        _RUNNER.close()
-    _RUNNER = _RUNNER_KEY = None
-
-
-def _runner(backend: str, fmu: str):
-    """This process's runner (one FMU instance), made once and reused for every point."""
-    global _RUNNER, _RUNNER_KEY
-    import scipy.linalg  # noqa: F401  (pythonfmu heap issue: before any FMU is loaded)
-
-    from .studies import Settings as _S
-    from .studies import make_runner
-
-    if _RUNNER is None or _RUNNER_KEY != (backend, fmu):
-        _close_runner()
-        _RUNNER = make_runner(_S(backend=backend), fmu)
-        _RUNNER_KEY = (backend, fmu)
-        atexit.register(_close_runner)
-    return _RUNNER
-
-
-def compute_point(task: tuple[int, dict, dict, str]) -> dict:
-    """Run and classify one point; never raises for a failing point (status 'failed' + message).
-
-    ``task`` = (flat index, parameter values, Settings as a dict, FMU path).
-    """
-    index, params, settings, fmu = task
-    t0 = time.perf_counter()
-    rec: dict[str, Any] = {
-        "index": index,
-        "params": params,
-        "worker": f"{socket.gethostname()}:{os.getpid()}",
-        "t_start": time.time(),
-    }
-    try:
-        import gearbox_fmu
-
-        from .studies import classify, run_case
-
-        rec["library"] = os.path.dirname(gearbox_fmu.__file__)
-        st = Settings(**settings)
-        p = Parameters(**params)
-        r = run_case(_runner(st.backend, fmu), p, st)
-        if not np.all(np.isfinite(r.P)):
-            raise RuntimeError("non-finite Poincaré samples")
-        c = classify(r, st)
-        rec.update(c)
-        rec.update(status="ok", error="", poincare=r.P, y_end=r.y_end)
-    except Exception as exc:  # the point failed: record why, keep going
-        rec.update(
-            status="failed", error=f"{type(exc).__name__}: {exc}", motion="failed", impact="", contact=""
-        )
-    rec["wall"] = time.perf_counter() - t0
-    return rec
-
-
-def _init_worker() -> None:
-    import faulthandler
-
-    import scipy.linalg  # noqa: F401
-
-    faulthandler.enable()
-
-
-# ------------------------------------------------------------------ the sweep
 @dataclass
 class SweepReport:
     """What a :func:`run_sweep` call did."""
@@ -258,6 +52,7 @@ class SweepReport:
     wall: float  # [s]
     workers: int
     where: str  # "local", "in-process" or the scheduler address
+    bad: list[tuple[str, str]] = dataclasses.field(default_factory=list)  # point files found bad, recomputed
 
     @property
     def points_per_s(self) -> float:
@@ -266,10 +61,17 @@ class SweepReport:
     def dataset(self):
         return self.store.load()
 
+    def result(self):
+        """The sweep's :class:`~cosim.sweep_result.SweepResult`."""
+        from .sweep_result import SweepResult
+
+        return SweepResult(self.store.load())
+
     def __str__(self) -> str:
+        bad = f"; {len(self.bad)} bad point file(s) recomputed" if self.bad else ""
         return (
             f"{self.n_points} points: {self.skipped} already stored, {self.computed} computed "
-            f"({self.failed} failed) in {self.wall:.1f} s on {self.workers} worker(s) ({self.where}); "
+            f"({self.failed} failed) in {self.wall:.1f} s on {self.workers} worker(s) ({self.where}){bad}; "
             f"store {self.store.path}"
         )
 
@@ -280,112 +82,20 @@ def open_store(spec: SweepSpec, store: str | Path | Store) -> Store:
     return Store.open(path, spec.definition(), spec.digest(), spec.shape)
 
 
-def _is_fmu_resources(path: str) -> bool:
-    """Whether a sys.path entry is an unzipped FMU's resources folder (pythonfmu puts it there)."""
-    return os.path.basename(os.path.normpath(path)) == "resources" and os.path.isfile(
-        os.path.join(path, os.pardir, "modelDescription.xml")
-    )
-
-
-@contextlib.contextmanager
-def _host_sys_path():
-    """sys.path without FMU resources folders while worker processes are spawned.
-
-    A spawned process inherits its parent's sys.path; once a pythonfmu FMU is loaded in the
-    parent, that path starts with the FMU's temporary resources folder, whose bundled copy of
-    gearbox_fmu the worker would import instead of the installed one (no numba cache there:
-    a full JIT compile, ~80 s per worker, and a folder that vanishes when the parent closes its FMU).
-    """
-    saved = list(sys.path)
-    sys.path[:] = [p for p in saved if not _is_fmu_resources(p)]
-    try:
-        yield
-    finally:
-        sys.path[:] = saved
-
-
-def _iter_local(tasks: list, workers: int):
-    if workers <= 0:
-        for t in tasks:
-            yield compute_point(t)
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
-    ctx = mp.get_context("spawn")
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
-    try:
-        with _host_sys_path():  # the workers are spawned by the submissions
-            futs = [ex.submit(compute_point, t) for t in tasks]
-        for f in as_completed(futs):
-            try:
-                yield f.result()
-            except BrokenProcessPool as exc:
-                raise RuntimeError(
-                    "a worker process died (crash in the FMU?); the stored points are kept: re-run the same "
-                    "sweep to resume"
-                ) from exc
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
-
-
-def _iter_dask(tasks: list, scheduler: Any, prefix: str = "sweep-point", info: dict | None = None):
-    from distributed import Client, as_completed
-
-    def drop_fmu_paths() -> bool:  # nested: pickled by value, so running it imports nothing of ours
-        import os
-        import sys
-
-        def fmu(p: str) -> bool:
-            return os.path.basename(os.path.normpath(p)) == "resources" and os.path.isfile(
-                os.path.join(p, os.pardir, "modelDescription.xml")
-            )
-
-        sys.path[:] = [p for p in sys.path if not fmu(p)]
-        return "gearbox_fmu" in sys.modules
-
-    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-    try:
-        # workers spawned by a process that had loaded an FMU inherit its resources folder in
-        # sys.path (see _host_sys_path): drop it before the first task imports gearbox_fmu
-        client.run(drop_fmu_paths)
-        if info is not None:
-            info["workers"] = len(client.scheduler_info()["workers"])
-        futs = client.map(compute_point, tasks, pure=False, key=[f"{prefix}-{t[0]}" for t in tasks])
-        owner = {f.key: t for f, t in zip(futs, tasks, strict=True)}
-        for f in as_completed(futs):
-            try:
-                rec = f.result()
-            except Exception as exc:  # a worker died on it repeatedly (KilledWorker) or similar
-                t = owner[f.key]
-                rec = {
-                    "index": t[0],
-                    "params": t[1],
-                    "status": "failed",
-                    "motion": "failed",
-                    "error": f"{type(exc).__name__}: {exc}",
-                    "worker": "dask",
-                }
-            f.release()
-            yield rec
-    finally:
-        if client is not scheduler:
-            client.close()
-
-
 def run_sweep(
     spec: SweepSpec,
     store: str | Path | Store,
     scheduler: Any = None,
     workers: int = 2,
     progress: bool = True,
+    executor: Executor | None = None,
+    desc: str = "sweep",
 ) -> SweepReport:
-    """Compute every point of ``spec`` not yet in ``store``, writing each as it completes.
+    """Compute every point of ``spec`` not yet (or not intact) in ``store``, writing each as it completes.
 
     ``scheduler``: None for a local 'spawn' process pool of ``workers`` processes (0: this
-    process), else a Dask scheduler address or ``distributed.Client``. Returns a
-    :class:`SweepReport`; the results: ``report.dataset()`` or ``Store.read(path).load()``.
+    process), else a Dask scheduler address or ``distributed.Client``; or an open ``executor``
+    (reused across sweeps). Returns a :class:`SweepReport` (``.result()``: the SweepResult).
     """
     from tqdm.auto import tqdm
 
@@ -394,47 +104,77 @@ def run_sweep(
     st = open_store(spec, store)
     t0 = time.perf_counter()
     with st.lock():
+        bad = st.verify()
+        for name, why in bad:
+            print(f"{desc}: {st.path / 'points' / name}: {why}: recomputed", file=sys.stderr, flush=True)
         have = st.done()
-        todo = [i for i in range(spec.n_points) if i not in have]
-        settings = spec.settings.as_dict()
-        tasks = [(i, spec.params(i), settings, str(spec.fmu)) for i in todo]
-        where = (
-            "in-process"
-            if (scheduler is None and workers <= 0)
-            else ("local" if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)))
-        )
-        n_workers = max(workers, 1) if scheduler is None else -1  # Dask: counted when connected
-        if scheduler is None:
-            n_workers = min(n_workers, max(len(tasks), 1))
+        tasks = spec.tasks(have, st.end_state)
+        n_todo = sum(len(t.indices) for t in tasks)
+        skipped = spec.n_points - n_todo
+        ex = executor
+        if ex is None:
+            ex = Executor(min(workers, max(len(tasks), 1)) if scheduler is None else 0, scheduler)
         bar = tqdm(
-            total=spec.n_points,
-            initial=len(have),
-            desc="sweep",
-            unit="pt",
-            disable=not progress,
-            smoothing=0.1,
+            total=spec.n_points, initial=skipped, desc=desc, unit="pt", disable=not progress, smoothing=0.05
         )
-        done = failed = 0
-        info: dict = {}
-        bar.set_postfix(done=len(have), failed=0, remaining=len(todo))
+        count = {"done": 0, "failed": 0}
+        bar.set_postfix(failed=0, remaining=n_todo)
+
+        def on_result(_: int, rec: dict) -> None:
+            st.write_point(rec)
+            count["done"] += 1
+            count["failed"] += rec["status"] != "ok"
+            bar.set_postfix(failed=count["failed"], remaining=n_todo - count["done"], refresh=False)
+            bar.update(1)
+
         try:
-            it = (
-                _iter_local(tasks, n_workers if workers > 0 else 0)
-                if scheduler is None
-                else _iter_dask(tasks, scheduler, f"sweep-{st.digest[:12]}", info)
-            )
-            for rec in it:
-                st.write_point(rec)
-                done += 1
-                failed += rec["status"] != "ok"
-                bar.set_postfix(
-                    done=len(have) + done, failed=failed, remaining=len(todo) - done, refresh=False
-                )
-                bar.update(1)
+            ex.run(run_task, tasks, on_result, key=f"sweep-{st.digest[:12]}")
         finally:
             bar.close()
-    n_workers = info.get("workers", n_workers)
-    return SweepReport(st, spec.n_points, len(have), done, failed, time.perf_counter() - t0, n_workers, where)
+            if ex is not executor:
+                ex.close()
+    return SweepReport(
+        st, spec.n_points, skipped, count["done"], count["failed"], time.perf_counter() - t0,
+        max(ex.workers, 1), ex.where, bad,
+    )
+
+
+def sweep(
+    control: str,
+    values,
+    base: Parameters | None = None,
+    st: Settings | None = None,
+    *,
+    branches=BRANCHES,
+    n_chunks: int = 2,
+    workers: int | Executor = 2,
+    fmu: str | Path = DEFAULT_FMU,
+    progress: bool = True,
+    desc: str | None = None,
+    store: str | Path | None = None,
+    spectra: tuple[str, ...] = ("x1", "theta_1", "delta"),
+):
+    """Up/down continuation sweep of ``control`` ('omega1', 'er' or 'Tdr', SI values): the studies' sweep.
+
+    ``workers``: a number of local processes (0 or 1: this process) or an open :class:`Executor`;
+    ``store``: where the points go (resumable; default a temporary folder). Returns the
+    :class:`~cosim.sweep_result.SweepResult`.
+    """
+    if control not in CONTROLS:
+        raise KeyError(f"unknown control parameter {control!r}; one of {', '.join(CONTROLS)}")
+    spec = SweepSpec(
+        {control: tuple(np.unique(np.asarray(values, float)))}, Parameters() if base is None else base,
+        Settings() if st is None else st, fmu=str(fmu), continuation=control, branches=tuple(branches),
+        n_chunks=n_chunks, spectra=spectra,
+    )
+    ex = workers if isinstance(workers, Executor) else None
+    n = 0 if ex is not None or workers <= 1 else int(workers)
+    with tempfile.TemporaryDirectory(prefix="sweep-") if store is None else contextlib.nullcontext() as tmp:
+        rep = run_sweep(
+            spec, Path(tmp) / "store" if store is None else store, workers=n, progress=progress, executor=ex,
+            desc=desc or f"sweep {control}",
+        )
+        return rep.result()
 
 
 # ------------------------------------------------------------------ command line
@@ -451,8 +191,8 @@ def parse_axis(text: str) -> tuple[str, tuple[float, ...], str | None]:
     try:
         if ":" in rest:
             a, b, n = rest.split(":")
-            if int(n) < 1:
-                raise ValueError("N must be >= 1")
+            if not 1 <= int(n) <= MAX_POINTS:
+                raise ValueError(f"N = {n} points: must be in [1, {MAX_POINTS}]")
             vals = tuple(np.linspace(float(a), float(b), int(n)))
         else:
             vals = tuple(float(v) for v in rest.split(",") if v.strip())
@@ -478,9 +218,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
     p = subparsers.add_parser(
         "sweep",
-        help="1-D/2-D grid of independent operating points (local pool or Dask), resumable store, class maps",
-        description=__doc__.split("\n\n")[0]
-        + " Every point starts at the equilibrium initial state (no continuation).",
+        help="1-D/2-D grid of operating points (local pool or Dask), resumable store, class maps",
+        description="Compute a 1-D or 2-D grid of operating points into a resumable store (local process "
+        "pool or Dask) and draw the class maps of a 2-D grid. Every point starts at the equilibrium "
+        "unless --continuation names an axis continued up and down.",
     )
     p.add_argument(
         "--axis",
@@ -491,6 +232,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="a grid axis (repeat for 2-D), e.g. omega1=50:900:24 er=10:500:12@um Tdr=0,300,900; units "
         + ", ".join(UNIT_FACTORS),
     )
+    p.add_argument(
+        "--continuation", default=None, metavar="AXIS",
+        help="continue along this axis, up and down (each point from its neighbour's state)",
+    )
+    p.add_argument("--branches", choices=("up", "down", "both"), default="both", help="with --continuation")
+    p.add_argument("--chunks", type=int, default=2, help="with --continuation: chunks per row and branch")
     p.add_argument("--preset", choices=sorted(PRESETS), help="a 2-D map of cosim.maps (axes and settings)")
     p.add_argument("--quick", action="store_true", help="with --preset: the quick resolution (24 x 12)")
     p.add_argument(
@@ -498,6 +245,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument(
         "--t-transient", type=float, default=None, help="transient from equilibrium [s] (default 3)"
+    )
+    p.add_argument(
+        "--t-transient-cont", type=float, default=None,
+        help="transient of a continued point [s] (default 3)",
     )
     p.add_argument(
         "--periods", type=int, default=None, help="Poincaré periods T after the transient (default 100)"
@@ -527,6 +278,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
             raise ValueError("give --preset or --axis, not both")
         spec = PRESETS[args.preset](quick=args.quick, fmu=str(args.fmu))
         axes, units, base, stt = dict(spec.axes), dict(spec.display_units), spec.base, spec.settings
+        cont = dict(continuation=spec.continuation, branches=spec.branches, n_chunks=spec.n_chunks)
     else:
         if not args.axis:
             raise ValueError("give at least one --axis (or a --preset)")
@@ -535,12 +287,17 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
             raise ValueError("an axis is given twice")
         units = {n: u for n, _, u in args.axis if u}
         base, stt = Parameters(), Settings()
+        cont = {}
+    if args.continuation:
+        br = BRANCHES if args.branches == "both" else (args.branches,)
+        cont = dict(continuation=args.continuation, branches=br, n_chunks=args.chunks)
     if args.set:
         base = base.replace(**dict(args.set))
     changes = {
         k: v
         for k, v in {
             "t_transient": args.t_transient,
+            "t_transient_cont": args.t_transient_cont,
             "n_poincare": args.periods,
             "n_window": args.window,
             "steps_per_T": args.steps_per_T,
@@ -549,9 +306,13 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         }.items()
         if v is not None
     }
-    if changes:
+    try:
         stt = dataclasses.replace(stt, **changes)
-    return SweepSpec(axes, base, stt, fmu=str(args.fmu), display_units=units)
+    except ValueError as exc:  # name the option too
+        name = str(exc).split(" ", 1)[0].removeprefix("settings.")
+        flag = {"n_poincare": "periods", "n_window": "window"}.get(name, name).replace("_", "-")
+        raise ValueError(f"--{flag}: {exc}") from None
+    return SweepSpec(axes, base, stt, fmu=str(args.fmu), display_units=units, **cont)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -581,7 +342,7 @@ def main(args: argparse.Namespace) -> int:
         f"{ok} ok, {int((ds['status'] == 'failed').sum())} failed, "
         f"{int((ds['status'] == 'missing').sum())} missing of {ds['status'].size}"
     )
-    if len([d for d in ds["status"].dims]) == 2:
+    if len([d for d in ds["status"].dims if d != "branch"]) == 2:
         fig = plot_maps(ds, args.figure or Path(args.store) / "maps.png")
         print(f"wrote {fig}")
     return 0

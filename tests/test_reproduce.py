@@ -36,9 +36,9 @@ def test_tiny_reproduction_writes_a_self_contained_report(fmu_path, tmp_path):
     # the data: sweeps with both branches, classes, the operating points
     with xr.open_dataset(out / "data" / "sweep_fig7_omega1.nc") as ds:
         assert list(ds.branch.values) == ["up", "down"]
-        np.testing.assert_allclose(ds.value.values, [300.0, 400.0, 500.0, 600.0])
+        np.testing.assert_allclose(ds.omega1.values, [300.0, 400.0, 500.0, 600.0])
         assert np.all(np.isfinite(ds.poincare.values))
-        assert ds.value.attrs["units"] == "rad/s"
+        assert ds.omega1.attrs["units"] == "rad/s"
         assert set(ds.impact.values.ravel()) <= {"I", "II", "III"}
     with xr.open_dataset(out / "data" / "case_500rpm.nc") as c:
         assert abs(c.attrs["param.omega1"] - 500 * 2 * np.pi / 60) < 1e-9

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from cosim.studies import FMURunner, LibraryRunner, Settings, continue_state, point_params
-from cosim.sweep_runner import chunks, sweep
+from cosim.sweep import sweep
+from cosim.sweep_spec import chunks
 from gearbox_fmu.parameters import Parameters
 
 TINY = Settings(
@@ -82,12 +83,12 @@ def test_continuation_passes_state_through_the_fmu(fmu_path):
     """Each continued point starts (as read back from the FMU at t = 0) from the previous end state:
     the elastic coordinates exactly, the free rotation reset to the drift-free speed."""
     vals = [300.0, 320.0, 340.0]
-    ds = sweep("omega1", vals, st=TINY, n_chunks=1, workers=1, fmu=fmu_path, progress=False)
+    ds = sweep("omega1", vals, st=TINY, n_chunks=1, workers=1, fmu=fmu_path, progress=False).ds
     J = 0.3 + 1.0 + 100 * 15e-6**2 + 1.0 + 100 * 15e-6**2 + 0.3  # Table 1, rb1 = rb2
     for br in ("up", "down"):
         b = ds.sel(branch=br)
         order = np.argsort(b.position.values)
-        y0, y_end, w = b.y0.values[order], b.y_end.values[order], b.value.values[order]
+        y0, y_end, w = b.y0.values[order], b.y_end.values[order], b.omega1.values[order]
         for i in (1, 2):
             p = Parameters(omega1=w[i])
             np.testing.assert_allclose(_elastic(p, y0[i]), _elastic(p, y_end[i - 1]), rtol=1e-12, atol=1e-18)
@@ -152,8 +153,8 @@ def test_fmu_point_from_a_given_state_follows_the_library(fmu_path):
 def test_parallel_engine_equals_serial(fmu_path):
     """Same chunking, 'spawn' workers with their own FMU instances: the same numbers."""
     v = [280.0, 300.0, 320.0, 340.0]
-    a = sweep("omega1", v, st=TINY, n_chunks=2, workers=1, fmu=fmu_path, progress=False)
-    b = sweep("omega1", v, st=TINY, n_chunks=2, workers=2, fmu=fmu_path, progress=False)
+    a = sweep("omega1", v, st=TINY, n_chunks=2, workers=1, fmu=fmu_path, progress=False).ds
+    b = sweep("omega1", v, st=TINY, n_chunks=2, workers=2, fmu=fmu_path, progress=False).ds
     np.testing.assert_array_equal(a.poincare.values, b.poincare.values)
     np.testing.assert_array_equal(a.A_x1.values, b.A_x1.values)
     assert (a.motion.values == b.motion.values).all()

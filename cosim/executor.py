@@ -1,0 +1,235 @@
+"""The one place where tasks run: this process, a local process pool, or a Dask cluster.
+
+:class:`Executor` runs ``fn(task, emit)`` for every task; each item a task passes to ``emit``
+reaches ``on_result(task_number, item)`` in the calling process as soon as it is produced
+(local pool: through a queue; Dask: when the task completes; in-process: at once), so the caller
+can store each point as it is done.
+
+- ``workers=0``: in this process (tests, debugging);
+- ``workers=N`` (default 2): N local worker processes started with the 'spawn' method (no fork
+  after an FMU is loaded), kept for the executor's life (each keeps its runner: one FMU
+  instance). A worker whose parent process dies ends itself within a second (the kernel's
+  parent-death signal, and a watchdog thread), so a SIGKILLed sweep leaves no worker running;
+- ``scheduler``: a Dask scheduler address (``tcp://host:8786``) or ``distributed.Client``; the
+  workers need this project installed and the FMU at the same path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import queue
+import sys
+import threading
+import traceback
+from collections.abc import Callable, Sequence
+from typing import Any
+
+
+def _is_fmu_resources(path: str) -> bool:
+    """Whether a sys.path entry is an unzipped FMU's resources folder (pythonfmu puts it there)."""
+    return os.path.basename(os.path.normpath(path)) == "resources" and os.path.isfile(
+        os.path.join(path, os.pardir, "modelDescription.xml")
+    )
+
+
+@contextlib.contextmanager
+def _host_sys_path():
+    """sys.path without FMU resources folders while worker processes are spawned.
+
+    A spawned process inherits its parent's sys.path; once a pythonfmu FMU is loaded in the
+    parent, that path starts with the FMU's temporary resources folder, whose bundled copy of
+    gearbox_fmu the worker would import instead of the installed one (no numba cache there:
+    a full JIT compile, ~80 s per worker, and a folder that vanishes when the parent closes its FMU).
+    """
+    saved = list(sys.path)
+    sys.path[:] = [p for p in saved if not _is_fmu_resources(p)]
+    try:
+        yield
+    finally:
+        sys.path[:] = saved
+
+
+# ------------------------------------------------------------------ in a local worker
+_QUEUE: Any = None
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` is gone: PR_SET_PDEATHSIG (Linux) and a watchdog thread."""
+    import signal
+    import time
+
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
+def _init_worker(q: Any, parent: int) -> None:
+    import faulthandler
+
+    global _QUEUE
+    _die_with_parent(parent)  # (this module's import ran cosim/__init__: scipy first, see there)
+    faulthandler.enable()  # a worker that dies says where
+    _QUEUE = q
+
+
+def _call(fn: Callable, number: int, task: Any) -> None:
+    """Run one task in a local worker; its items, then ('done'/'error', ...), go to the queue."""
+    try:
+        fn(task, lambda item: _QUEUE.put(("item", number, item)))
+    except BaseException as exc:
+        _QUEUE.put(("error", number, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        return
+    _QUEUE.put(("done", number, None))
+
+
+def _dask_call(task: Any, fn: Callable) -> list:
+    items: list = []
+    fn(task, items.append)
+    return items
+
+
+def _fmu_paths_dropper() -> Callable[[], bool]:
+    """A function for every Dask worker, before its first task: drop FMU resources from sys.path.
+
+    Nested, so that it is pickled by value: running it imports nothing of this project.
+    """
+
+    def drop() -> bool:
+        import os
+        import sys
+
+        def fmu(p: str) -> bool:
+            return os.path.basename(os.path.normpath(p)) == "resources" and os.path.isfile(
+                os.path.join(p, os.pardir, "modelDescription.xml")
+            )
+
+        sys.path[:] = [p for p in sys.path if not fmu(p)]
+        return "gearbox_fmu" in sys.modules
+
+    return drop
+
+
+
+class WorkerError(RuntimeError):
+    """A task raised in a worker, or a worker process died."""
+
+
+class Executor:
+    """Runs tasks in this process, on local worker processes or on Dask (see the module docstring)."""
+
+    def __init__(self, workers: int = 2, scheduler: Any = None) -> None:
+        self.scheduler = scheduler
+        self.workers = int(workers)
+        self._pool = self._queue = self._client = None
+        self._own_client = False
+        if scheduler is not None:
+            from distributed import Client
+
+            self._own_client = not isinstance(scheduler, Client)
+            self._client = Client(scheduler) if self._own_client else scheduler
+            # workers spawned by a process that had loaded an FMU inherit its resources folder
+            self._client.run(_fmu_paths_dropper())
+            self.workers = len(self._client.scheduler_info()["workers"])
+            self.where = str(getattr(self._client.scheduler, "address", scheduler))
+        elif self.workers > 0:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            ctx = mp.get_context("spawn")
+            self._queue = ctx.Queue()
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=ctx, initializer=_init_worker,
+                initargs=(self._queue, os.getpid()),
+            )
+            self.where = "local"
+        else:
+            self.where = "in-process"
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._queue.close()
+            self._pool = self._queue = None
+        if self._client is not None and self._own_client:
+            self._client.close()
+        self._client = None
+
+    def run(
+        self, fn: Callable, tasks: Sequence, on_result: Callable[[int, Any], None], key: str = "task"
+    ) -> None:
+        """``fn(task, emit)`` for every task; ``on_result(task_number, item)`` for every emitted item.
+
+        A task that raises stops the run with :class:`WorkerError` (its message and traceback);
+        the items already delivered stay delivered.
+        """
+        if not tasks:
+            return
+        if self._client is not None:
+            return self._run_dask(fn, tasks, on_result, key)
+        if self._pool is None:
+            for k, t in enumerate(tasks):
+                fn(t, lambda item, k=k: on_result(k, item))
+            return
+        with _host_sys_path():  # the workers are spawned by the submissions
+            futs = [self._pool.submit(_call, fn, k, t) for k, t in enumerate(tasks)]
+        left = set(range(len(tasks)))
+        try:
+            while left:
+                try:
+                    kind, k, item = self._queue.get(timeout=0.5)
+                except queue.Empty:
+                    for f in futs:
+                        if f.done() and f.exception() is not None:
+                            raise WorkerError(
+                                f"a worker process died ({type(f.exception()).__name__}: {f.exception()}; "
+                                "a crash in the FMU?)"
+                            ) from f.exception()
+                    continue
+                if kind == "item":
+                    on_result(k, item)
+                elif kind == "done":
+                    left.discard(k)
+                else:
+                    raise WorkerError(f"task {k} failed in a worker: {item}")
+        finally:
+            for f in futs:
+                f.cancel()
+
+    def _run_dask(self, fn: Callable, tasks: Sequence, on_result: Callable, key: str) -> None:
+        from distributed import as_completed
+
+        futs = self._client.map(
+            _dask_call, list(tasks), fn=fn, pure=False, key=[f"{key}-{k}" for k in range(len(tasks))]
+        )
+        number = {f.key: k for k, f in enumerate(futs)}
+        try:
+            for f in as_completed(futs):
+                try:
+                    items = f.result()
+                except Exception as exc:  # KilledWorker, or the task raised
+                    k = number[f.key]
+                    raise WorkerError(f"task {k} failed on Dask: {type(exc).__name__}: {exc}") from exc
+                for item in items:
+                    on_result(number[f.key], item)
+                f.release()
+        finally:
+            for f in futs:
+                f.cancel()

@@ -1,0 +1,219 @@
+"""The sweep engine's guarantees with real processes and real files: a damaged point file is found,
+named and recomputed; a continuation resumes to the same numbers; a SIGKILLed sweep leaves no
+worker; bad definitions are refused before any work; Dask and the local pool agree."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from cosim.store import Store
+from cosim.studies import Settings
+from cosim.sweep import run_sweep
+from cosim.sweep_result import SweepResult
+from cosim.sweep_spec import SweepSpec
+
+ROOT = Path(__file__).resolve().parent.parent
+ST = Settings(t_transient=0.2, t_transient_cont=0.05, n_poincare=10, n_window=2, samples_per_T=64,
+              steps_per_T=32)
+
+
+def _same(a, b) -> None:
+    for k in ("poincare", "y0", "y_end", "delta_max", "k01", "A_x1"):
+        np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)
+    for k in ("motion", "impact", "status", "position", "chunk_id"):
+        assert (a[k].values == b[k].values).all(), k
+
+
+@pytest.fixture(scope="module")
+def continued(tmp_path_factory, fmu_path):
+    """A continuation sweep (up and down, 2 chunks each) computed in this process: the reference."""
+    spec = SweepSpec({"omega1": (280.0, 300.0, 320.0, 340.0, 360.0, 380.0)}, settings=ST, fmu=str(fmu_path),
+                     continuation="omega1", n_chunks=2, spectra=("x1",))
+    path = tmp_path_factory.mktemp("cont") / "store"
+    rep = run_sweep(spec, path, workers=0, progress=False)
+    assert (rep.computed, rep.failed) == (12, 0)
+    return spec, path, rep.result()
+
+
+def test_continuation_result_has_both_branches_and_chunks(continued):
+    spec, path, res = continued
+    ds = res.ds
+    assert ds["status"].dims == ("branch", "omega1") and list(ds.branch.values) == ["up", "down"]
+    # each branch in two chunks; each chunk's first point from the equilibrium (position 0)
+    for br in ("up", "down"):
+        b = ds.sel(branch=br)
+        assert sorted(set(b.chunk_id.values)) == [0, 1]
+        assert sorted(b.position.values) == [0, 0, 1, 1, 2, 2]
+    # up visits increasing ω: the chunk starting at the lowest ω is chunk 0
+    assert int(ds.chunk_id.sel(branch="up", omega1=280.0)) == 0
+    assert int(ds.chunk_id.sel(branch="down", omega1=380.0)) == 0
+    # the result object's views
+    bif = res.bifurcation("down", "x1")
+    assert len(bif.values) == 6
+    assert np.array_equal(bif.values[2], ds.poincare.sel(branch="down", var="x1").values[2])
+    wf = res.waterfall("up", "x1")
+    assert wf.amplitude.shape == (6, ds.sizes["order"]) and np.all(np.isfinite(wf.amplitude))
+    assert ds["order"].values[1] == pytest.approx(1 / ST.n_window)
+
+
+def test_save_and_load_round_trip(continued, tmp_path):
+    _, path, res = continued
+    f = res.save(tmp_path / "sweep.nc")
+    again = SweepResult.load(f)
+    _same(res.ds, again.ds)
+    assert again.control == "omega1"
+    _same(res.ds, SweepResult.load(path).ds)  # a store folder loads too
+
+
+def test_damaged_point_files_are_named_and_recomputed(continued, tmp_path, capsys):
+    """Truncated, zeroed, corrupted and altered (one float) point files: found at resume, named on
+    stderr, moved aside, recomputed to the same numbers."""
+    spec, path, res = continued
+    store = tmp_path / "damaged"
+    shutil.copytree(path, store)
+    st = Store.read(store)
+    names = {i: st.point_path(i) for i in (1, 4, 7, 10)}
+    with open(names[1], "r+b") as f:  # truncated
+        f.truncate(os.path.getsize(names[1]) // 2)
+    n = os.path.getsize(names[4])
+    names[4].write_bytes(b"\0" * n)  # zeroed
+    data = bytearray(names[7].read_bytes())  # one byte flipped in the middle
+    data[len(data) // 2] ^= 0xFF
+    names[7].write_bytes(bytes(data))
+    with h5py.File(names[10], "r+") as f:  # a valid file with one float changed
+        f["poincare"][3, 1] = f["poincare"][3, 1] * (1 + 1e-12)
+    rep = run_sweep(spec, store, workers=0, progress=False)
+    err = capsys.readouterr().err
+    assert sorted(b for b, _ in rep.bad) == sorted(p.name for p in names.values())
+    for p in names.values():
+        assert p.name in err and "recomputed" in err
+        assert (p.parent / (p.name + ".bad")).exists()  # kept for inspection
+    assert "checksum mismatch" in err
+    # the continuation chunks of the damaged points ran again from the last good point before them
+    assert rep.computed >= 4 and rep.failed == 0
+    _same(res.ds, rep.result().ds)
+    assert Store.read(store).verify() == []
+
+
+def test_interrupted_continuation_resumes_to_the_same_numbers(continued, tmp_path):
+    """Remove the last points of chunks (a sweep killed in the middle): the resumed chunks continue
+    from the last stored point's end state and give the uninterrupted run's numbers."""
+    spec, path, res = continued
+    store = tmp_path / "cut"
+    shutil.copytree(path, store)
+    st = Store.read(store)
+    chunks = spec.chunk_indices()
+    removed = [idx[-1] for _, _, idx in chunks if len(idx) >= 2]
+    for i in removed:
+        st.point_path(i).unlink()
+    (store / "consolidated.nc").unlink()
+    tasks = spec.tasks(st.done(), st.end_state)
+    assert all(t.start is not None and t.position0 >= 1 for t in tasks)  # continued, not from equilibrium
+    rep = run_sweep(spec, store, workers=0, progress=False)
+    assert rep.computed == len(removed) and rep.skipped == 12 - len(removed)
+    _same(res.ds, rep.result().ds)
+
+
+def test_dask_equals_the_local_pool_on_a_continuation(continued, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec, _, res = continued
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+        ) as cluster,
+        distributed.Client(cluster),
+    ):
+        rep = run_sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+    assert rep.where.startswith("tcp://") and rep.workers == 2
+    dd = rep.result().ds
+    _same(res.ds, dd)
+    local = run_sweep(spec, tmp_path / "local", workers=2, progress=False).result().ds
+    _same(res.ds, local)
+    assert len({w.split(":")[1] for w in dd.worker.values.ravel()}) == 2
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every live process below ``pid`` (from /proc)."""
+    parent = {}
+    for e in os.listdir("/proc"):
+        if e.isdigit():
+            try:
+                stat = Path(f"/proc/{e}/stat").read_text()
+            except OSError:
+                continue
+            parent[int(e)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parent.items() if pp == p]
+        out.update(kids)
+        todo += kids
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigkill_of_the_main_process_leaves_no_worker(tmp_path, fmu_path):
+    store = tmp_path / "orphans"
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", "--axis", "omega1=40:80:40", "--t-transient", "0.2",
+           "--periods", "10", "--window", "2", "--samples-per-T", "64", "--steps-per-T", "32",
+           "--workers", "2", "--store", str(store), "--fmu", str(fmu_path), "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: set[int] = set()
+    try:
+        t_end = time.monotonic() + 120
+        while time.monotonic() < t_end and proc.poll() is None:
+            if (store / "points").is_dir() and len(os.listdir(store / "points")) >= 2:
+                break
+            time.sleep(0.05)
+        workers = _descendants(proc.pid)
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+        assert len(workers) >= 2  # the two workers (and multiprocessing's helper)
+        os.kill(proc.pid, signal.SIGKILL)  # the main process only
+        proc.wait(timeout=30)
+        t_kill = time.monotonic()
+        while time.monotonic() < t_kill + 10 and any(_alive(p) for p in workers):
+            time.sleep(0.1)
+        left = [p for p in workers if _alive(p)]
+        assert not left, f"still running 10 s after the SIGKILL: {left}"
+    finally:
+        for p in workers | _descendants(proc.pid) | {proc.pid}:  # no orphan even when the test fails
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
+    assert proc.returncode == -signal.SIGKILL
+
+
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["--axis", "omega1=50,60", "--t-transient", "inf"], "t_transient"),
+        (["--axis", "omega1=50,60", "--h-max", "1e-300"], "h_max"),
+        (["--axis", "omega1=50:60:100000000000"], "omega1"),
+        (["--axis", "omega1=50,60", "--periods", "-3"], "n_poincare"),
+        (["--axis", "omega1=50,nan"], "omega1"),
+    ],
+)
+def test_bad_definitions_are_refused_before_any_work(tmp_path, fmu_path, args, field):
+    store = tmp_path / "never"
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", *args, "--store", str(store), "--fmu", str(fmu_path),
+           "--no-progress"]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert field in r.stderr and "Traceback" not in r.stderr
+    assert not store.exists()  # nothing created, nothing computed
