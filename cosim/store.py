@@ -4,24 +4,25 @@ Layout of a store folder::
 
     manifest.json        the sweep definition (axes, base parameters, settings) and its SHA-256
     points.sha256        the manifest's checksum log: the SHA-256 of every point file (sha256sum format)
-    points/00000042.nc   one operating point (flat C-order index 42 of the grid), netCDF-4 (HDF5)
+    points/00000042.h5   one operating point (flat C-order index 42 of the grid), HDF5
     consolidated.nc      all points on the grid (a cache of Store.load)
     .lock                held (flock) by the process running the sweep
 
 Why files per point rather than one netCDF file: netCDF/HDF5 files cannot be appended safely
 by a process that may be killed at any moment (a SIGKILL in the middle of a write can leave
 the whole file unreadable), and zarr is not a project dependency. A point file is written to
-a temporary name in the same folder, fsync'ed, then renamed with :func:`os.replace` (atomic
-on POSIX): a point file either exists complete or does not exist, so a killed sweep loses at
+a temporary name in the same folder, then renamed with :func:`os.replace` (atomic on POSIX):
+a point file either exists complete or does not exist, so a killed sweep loses at
 most the points in flight and a restart skips every stored point. Only the process that
 runs the sweep writes (workers return results to it), so a Dask cluster needs no shared
 store. :meth:`Store.load` consolidates the points into one :class:`xarray.Dataset` on the
 grid (missing points: ``status = "missing"``); :data:`SCHEMA` declares its fields once.
 
-Integrity: a point file's checksum is logged (appended, fsync'ed) before the file is renamed into
-place; :meth:`Store.verify` (run when a sweep resumes and when a store is loaded) checks every
-file, moves a truncated, zeroed, corrupted or altered one aside (``*.bad``), names it, and the
-point counts as missing, so the resumed sweep recomputes it.
+Integrity: a point file's checksum is logged (appended) before the file is renamed into
+place (no fsync per point: a file a power cut leaves incomplete fails its checksum);
+:meth:`Store.verify` (run when a sweep resumes and when a store is loaded) checks every file,
+moves a truncated, zeroed, corrupted or altered one aside (``*.bad``), names it, and the point
+counts as missing, so the resumed sweep recomputes it.
 
 A store written by another sweep definition (different hash) is refused with
 :class:`StoreMismatchError`, naming what differs.
@@ -34,6 +35,7 @@ import dataclasses
 import fcntl
 import hashlib
 import json
+import math
 import os
 import re
 import time
@@ -45,7 +47,7 @@ import numpy as np
 import xarray as xr
 
 FORMAT = "gearbox-cosim sweep store 2"
-_POINT = re.compile(r"^(\d{8})\.nc$")
+_POINT = re.compile(r"^(\d{8})\.h5$")
 CHECKSUMS = "points.sha256"
 
 
@@ -74,6 +76,9 @@ SCHEMA: dict[str, Field] = {
     "n_clusters": Field("int", "distinct Poincaré points (capped at 33)"),
     "chunk_id": Field("int", "continuation chunk of the branch (-1: independent point)"),
     "position": Field("int", "position in its chunk (0: started from the equilibrium)"),
+    "n_transient": Field("int", "transient periods run (settling transients, cosim.settle; -1: fixed)"),
+    "n_periods": Field("int", "Poincaré periods recorded (settling transients; -1: n_poincare)"),
+    "settled": Field("int", "period the transient settled to (-1: did not settle or fixed transient)"),
     "k01": Field("float", "0-1 test K on delta at the Poincaré sections"),
     "d2": Field("float", "correlation dimension of the Poincaré section"),
     "lle": Field("float", "largest Lyapunov exponent (library period map; NaN: not computed)", "1/s"),
@@ -237,7 +242,7 @@ class Store:
         return int(np.prod(self.shape))
 
     def point_path(self, index: int) -> Path:
-        return self.path / "points" / f"{index:08d}.nc"
+        return self.path / "points" / f"{index:08d}.h5"
 
     def done(self) -> set[int]:
         """Indices of the stored points (complete files only: they appear by an atomic rename)."""
@@ -277,8 +282,7 @@ class Store:
     def _log_checksum(self, name: str, digest: str) -> None:
         fd = os.open(self.path / CHECKSUMS, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
-            os.write(fd, f"{digest}  points/{name}\n".encode())
-            os.fsync(fd)
+            os.write(fd, f"{digest}  points/{name}\n".encode())  # one write: a kill leaves a line or none
         finally:
             os.close(fd)
 
@@ -309,39 +313,58 @@ class Store:
 
     # ------------------------------------------------------------------ points
     def write_point(self, rec: dict) -> Path:
-        """Write one point record (:data:`SCHEMA` fields, ``index``, ``params``) atomically, checksum
-        logged first."""
+        """Write one point record (:data:`SCHEMA` fields, ``index``, ``params``) atomically.
+
+        The HDF5 file is built in memory, its SHA-256 appended to the checksum log, then it is
+        written under a temporary name and renamed into place: a kill at any moment leaves the
+        point complete or absent. No fsync per point (a file lost to a power cut fails its
+        checksum and is recomputed); :meth:`sync` flushes at the end of a sweep.
+        """
+        import io
+
+        import h5py
+
         i = int(rec["index"])
         if not 0 <= i < self.n_points:
             raise IndexError(f"point index {i} outside the grid of {self.n_points} points")
-        attrs: dict[str, Any] = {"index": i, "hash": self.digest}
-        dv = {}
-        for k, f in fields(self.spec.get("spectra", ())).items():
-            if f.kind == "array":
-                if rec.get(k) is not None:
-                    dv[k] = (f.dims, np.asarray(rec[k], float))
-            elif f.kind == "str":
-                attrs[k] = str(rec.get(k, ""))
-            else:
-                attrs[k] = (float if f.kind == "float" else int)(rec.get(k, _FILL[f.kind]))
-        for k, v in rec["params"].items():
-            attrs["param." + k] = v
+        scalars: dict[str, Any] = {"index": i, "hash": self.digest}
+        buf = io.BytesIO()
+        with h5py.File(buf, "w") as f:
+            for k, fl in fields(self.spec.get("spectra", ())).items():
+                if fl.kind == "array":
+                    if rec.get(k) is not None:
+                        f.create_dataset(k, data=np.asarray(rec[k], float))
+                elif fl.kind == "str":
+                    scalars[k] = str(rec.get(k, ""))
+                else:
+                    v = (float if fl.kind == "float" else int)(rec.get(k, _FILL[fl.kind]))
+                    scalars[k] = v if fl.kind == "int" or math.isfinite(v) else None  # JSON: NaN -> null
+            for k, v in rec["params"].items():
+                scalars["param." + k] = v
+            f.attrs["record"] = json.dumps(scalars)  # one attribute: ~50x faster to read than many
+        data = buf.getvalue()
         dest = self.point_path(i)
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
-        xr.Dataset(dv, attrs=attrs).to_netcdf(tmp, engine="h5netcdf")
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        self._log_checksum(dest.name, _sha256(tmp))
+        self._log_checksum(dest.name, hashlib.sha256(data).hexdigest())
+        with open(tmp, "wb") as f:
+            f.write(data)
         os.replace(tmp, dest)
-        _fsync_dir(dest.parent)
         return dest
+
+    def sync(self) -> None:
+        """Flush the checksum log and the points folder to disk (the end of a sweep)."""
+        log = self.path / CHECKSUMS
+        if log.exists():
+            with open(log, "rb+") as f:
+                os.fsync(f.fileno())
+        _fsync_dir(self.path / "points")
 
     def read_point(self, index: int) -> dict:
         """One stored point: its attributes, and its arrays (None where absent, e.g. failed)."""
-        import h5py  # a netCDF-4 file is an HDF5 file; h5py reads one ~4x faster than h5netcdf
+        import h5py
 
         with h5py.File(self.point_path(index), "r") as f:
-            rec = {k: _plain(v) for k, v in f.attrs.items()}
+            rec = {k: (np.nan if v is None else v) for k, v in json.loads(_plain(f.attrs["record"])).items()}
             for k, fl in fields(self.spec.get("spectra", ())).items():
                 if fl.kind == "array":
                     rec[k] = f[k][...] if k in f else None

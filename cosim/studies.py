@@ -70,9 +70,14 @@ class Settings:
     #                       with no period <= n_max; 0: the 0-1 test alone decides
     tol: float = 1e-2  # Poincaré clustering tolerance, fraction of the attractor size
     backend: str = "fmu"  # "fmu" or "library"
+    settle_tol: float = 0.0  # > 0: the transient ends once the Poincaré sequence repeats with a period
+    #                          n <= 32 within settle_tol (observables scaled by b), capped at the fixed
+    #                          transient; a settled point then records n_poincare_min (or 8 n) periods
+    #                          (cosim.settle); 0: fixed transients and n_poincare periods
+    n_poincare_min: int = 16  # Poincaré periods of a settled point (at least 8 n)
 
     def __post_init__(self) -> None:
-        for name in ("t_transient", "t_transient_cont", "h_max", "tol"):
+        for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"settings.{name} = {v!r}: must be a finite number")
@@ -81,9 +86,14 @@ class Settings:
                 raise ValueError(f"settings.{name} = {getattr(self, name)!r} s: must be in [0, 1e4] s")
         if not 1e-8 <= self.h_max <= 1e-3:
             raise ValueError(f"settings.h_max = {self.h_max!r} s: the step bound must be in [1e-8, 1e-3] s")
-        for name in ("n_poincare", "n_window", "samples_per_T", "steps_per_T", "lle_periods"):
+        counts = ("n_poincare", "n_window", "samples_per_T", "steps_per_T", "lle_periods", "n_poincare_min")
+        for name in counts:
             if not 0 <= getattr(self, name) <= 100_000:
                 raise ValueError(f"settings.{name} = {getattr(self, name)!r}: must be in [0, 100000]")
+        if not 0 <= self.settle_tol <= 0.1:
+            raise ValueError(f"settings.settle_tol = {self.settle_tol!r}: must be in [0, 0.1]")
+        if not 2 <= self.n_poincare_min:
+            raise ValueError(f"settings.n_poincare_min = {self.n_poincare_min!r}: must be >= 2")
         if self.n_poincare < 1 or self.n_window < 1 or self.n_window > self.n_poincare:
             raise ValueError(f"need 1 <= n_window ({self.n_window}) <= n_poincare ({self.n_poincare})")
         if self.samples_per_T < 8 or self.steps_per_T < 1:

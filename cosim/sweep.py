@@ -131,6 +131,7 @@ def run_sweep(
             ex.run(run_task, tasks, on_result, key=f"sweep-{st.digest[:12]}")
         finally:
             bar.close()
+            st.sync()
             if ex is not executor:
                 ex.close()
     return SweepReport(

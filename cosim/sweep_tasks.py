@@ -26,6 +26,7 @@ import numpy as np
 
 from gearbox_fmu.parameters import Parameters
 
+from .settle import run_settled
 from .studies import PointResult, PointRunner, Settings, classify, continue_state, make_runner
 from .sweep_spec import Task
 
@@ -57,12 +58,15 @@ def spectrum_orders(st: Settings, z1: int) -> int:
     return 4 * int(z1) * st.n_window + 1
 
 
-def reduce_point(r: PointResult, st: Settings, spectra: tuple[str, ...] = ()) -> dict[str, Any]:
-    """What a sweep keeps of one point: classes, indicators, Poincaré samples, states, spectra."""
+def reduce_point(
+    r: PointResult, st: Settings, spectra: tuple[str, ...] = (), classes: dict | None = None
+) -> dict[str, Any]:
+    """What a sweep keeps of one point: classes (``classes``, else classified here), indicators,
+    Poincaré samples, states, spectra."""
     from .analysis import amplitude_spectrum
 
     out: dict[str, Any] = {"poincare": r.P.astype(np.float64), "y0": r.y0, "y_end": r.y_end, "T": r.params.T}
-    out.update(classify(r, st))
+    out.update(classify(r, st) if classes is None else classes)
     n = spectrum_orders(st, r.params.z1)
     dt = r.params.T / st.samples_per_T
     for name in spectra:  # Hann, amplitude-corrected (cosim.analysis.spectra), bins f_r / n_window
@@ -93,12 +97,15 @@ def run_task(task: Task, emit) -> None:
             run = runner(st, task.fmu)
             if y0 is None:
                 position = 0
-                r = run.run_point(p, None, st.t_transient, st)
+            start = None if y0 is None else continue_state(y0, p_prev, p)
+            t_tr = st.t_transient if y0 is None else st.t_transient_cont
+            if st.settle_tol > 0:
+                r, classes, rst = run_settled(run, p, start, t_tr, st)
             else:
-                r = run.run_point(p, continue_state(y0, p_prev, p), st.t_transient_cont, st)
+                r, classes, rst = run.run_point(p, start, t_tr, st), None, st
             if not np.all(np.isfinite(r.P)):
                 raise RuntimeError("non-finite Poincaré samples")
-            rec.update(reduce_point(r, st, task.spectra))
+            rec.update(reduce_point(r, rst, task.spectra, classes))
             rec.update(status="ok", error="", position=position)
             if task.continued:
                 y0, p_prev = r.y_end, p

@@ -1,0 +1,86 @@
+"""An operating point whose transient ends when its Poincaré sequence has settled (the 2-D maps).
+
+:func:`run_settled` runs the transient in blocks of 8, 16, 32, ... periods (each block one run of
+the FMU from the previous block's end state, sampled once per period T), and stops as soon as
+the Poincaré observables (:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and
+shaft twists) of the last periods repeat with a period n <= 32 within ``Settings.settle_tol`` ×
+the attractor's size (each observable's range over the block's last periods, sampled 8 times
+per period; ``settle_tol`` below the classification's ``tol``, so that a settled orbit passes the
+period test), or at the cap: the fixed transient of the
+studies (``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled
+nT point then records ``max(n_poincare_min, 8 n)`` Poincaré periods, enough for the period test
+(which needs 3 repetitions in the last half); a point that did not settle, or whose short record
+does not confirm the period, records the full ``n_poincare`` (chaos and quasi-periodic motion keep
+the studies' count, the 0-1 test and the LLE their input).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from gearbox_fmu.parameters import Parameters
+
+from .studies import PointResult, PointRunner, Settings, classify, periods
+
+#: the first transient block [periods]; each next block doubles
+FIRST_BLOCK = 8
+
+
+def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
+    """The period n <= 32 with which the latest Poincaré observables ``PO`` repeat within ``tol``
+    × the attractor ``size`` (per observable, as the classification compares them): the last 8,
+    24 or 96 points tested for n <= 2, 8, 32 (3 repetitions at least, every compared point within
+    the tolerance), so that older transient points do not count; or None."""
+    from .analysis import poincare_period
+
+    for L in (8, 24, 96):
+        if len(PO) < L:
+            break
+        per = poincare_period(PO[-L:], tol=tol, n_max=L // 3, size=size, tail=1.0)
+        if per.n is not None:
+            return per.n
+    return None
+
+
+def run_settled(
+    runner: PointRunner, p: Parameters, y0: np.ndarray | None, t_cap: float, st: Settings
+) -> tuple[PointResult, dict, Settings]:
+    """Transient until settled (at most ``t_cap``), then the Poincaré periods the classes need.
+
+    Returns the point, its classes (:func:`cosim.studies.classify`, with the settings of the
+    recorded part) with ``n_transient`` (transient periods run), ``n_periods`` (Poincaré periods
+    recorded) and ``settled`` (the period found, -1: none), and those settings.
+    """
+    from .analysis.gearbox import observables
+
+    n_cap = periods(p, t_cap, st)[0]
+    quiet = dataclasses.replace(st, n_window=4, samples_per_T=8, steps_per_T=1, lle_periods=0, settle_tol=0.0,
+                                n_poincare=FIRST_BLOCK, n_poincare_min=FIRST_BLOCK)
+    y, done, block, n = y0, 0, FIRST_BLOCK, None
+    PO = np.empty((0, 14))
+    while done < n_cap:
+        nb = max(2, min(block, n_cap - done))
+        blk = dataclasses.replace(quiet, n_poincare=nb, n_poincare_min=min(8, nb), n_window=min(4, nb))
+        r = runner.run_point(p, y, 0.0, blk)
+        PO = np.vstack([PO, observables(p, r.tP, r.P[:, :16])])
+        size = np.ptp(observables(p, r.t, r.Yw), axis=0)
+        done += nb
+        y = r.y_end
+        n = settled_period(PO, st.settle_tol, size)
+        if n is not None:
+            break
+        block *= 2
+    out_st = st
+    if n is not None:
+        k = min(st.n_poincare, max(st.n_poincare_min, 8 * n))
+        out_st = dataclasses.replace(st, n_poincare=k, n_window=min(st.n_window, k), n_poincare_min=min(8, k))
+    r = runner.run_point(p, y, 0.0, out_st)
+    c = classify(r, out_st)
+    if n is not None and c["n"] < 0 and out_st.n_poincare < st.n_poincare:  # not confirmed: full count
+        out_st, done = st, done + len(r.P)  # the short record was more transient
+        r = runner.run_point(p, r.y_end, 0.0, st)
+        c = classify(r, st)
+    c.update(n_transient=done, n_periods=len(r.P), settled=-1 if n is None else n)
+    return r, c, out_st
