@@ -39,8 +39,13 @@ from .sweep_spec import UNIT_LABELS, SweepSpec, axis_values, si_unit
 
 FULL_SHAPE = (200, 100)
 QUICK_SHAPE = (24, 12)
-FULL_SETTINGS = Settings(t_transient=3.0, n_poincare=100, n_window=5, samples_per_T=160)
-QUICK_SETTINGS = Settings(t_transient=0.3, n_poincare=100, n_window=4, samples_per_T=160)
+#: the studies' classification settings (the full reproduction's sweeps: 4 s from the equilibrium,
+#: 3 s continued, 100 Poincaré periods, 6-period window at T/160, LLE over 100 periods) with a
+#: transient that ends when settled (cosim.settle): the cap is the studies' fixed transient
+MAP_SETTINGS = Settings(
+    t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
+    settle_tol=1e-2, n_poincare_min=16,
+)
 
 #: fixed colours of the non-periodic classes
 SPECIAL = {
@@ -61,23 +66,25 @@ _NT_COLOURS = ("#2166ac", "#67a9cf", "#5aae61", "#9970ab", "#35978f", "#c51b7d",
 
 
 def _preset(x: tuple[str, float, float, str], y: tuple[str, float, float, str]) -> Callable:
-    def make(quick: bool = False, fmu: str = str(DEFAULT_FMU)):
-
+    def make(quick: bool = False, fmu: str = str(DEFAULT_FMU)) -> SweepSpec:
         nx, ny = QUICK_SHAPE if quick else FULL_SHAPE
         axes, units = {}, {}
         for (name, a, b, unit), n in ((x, nx), (y, ny)):
             axes[name] = axis_values(name, np.linspace(a, b, n), unit)
             units[name] = unit
-        st = QUICK_SETTINGS if quick else FULL_SETTINGS
-        return SweepSpec(axes, Parameters(), st, fmu=fmu, display_units=units)
+        return SweepSpec(axes, Parameters(), MAP_SETTINGS, fmu=fmu, display_units=units, continuation=x[0],
+                         n_chunks=1)
 
     return make
 
 
-#: name -> function(quick, fmu) -> SweepSpec; ranges of the paper's studies (Figs 7, 11, 15)
+#: name -> function(quick, fmu) -> SweepSpec: rows along ω continued up and down (one chunk per row
+#: and branch), ranges of the paper's studies (Figs 7, 11, 15); each second axis holds Table 1's
+#: value (e_r = 30 µm: 10, 15, ..., 505 µm; T_dr = 300 N·m: 0, 10, ..., 990 N·m), so that its row
+#: is the Fig. 7 sweep at the map's speeds
 PRESETS: dict[str, Callable] = {
-    "omega-er": _preset(("omega1", 50.0, 900.0, "rad/s"), ("er", 10.0, 500.0, "um")),
-    "omega-Tdr": _preset(("omega1", 50.0, 900.0, "rad/s"), ("Tdr", 0.0, 900.0, "N.m")),
+    "omega-er": _preset(("omega1", 50.0, 900.0, "rad/s"), ("er", 10.0, 505.0, "um")),
+    "omega-Tdr": _preset(("omega1", 50.0, 900.0, "rad/s"), ("Tdr", 0.0, 990.0, "N.m")),
 }
 
 
@@ -123,34 +130,52 @@ def _edges(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * v[0] - m[0]], m, [2 * v[-1] - m[-1]]])
 
 
-def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None):
-    """Colour map of ``var`` ('motion' or 'impact') over the two axes of a sweep Dataset; the Axes."""
+def _labels(ds, var: str, x: str, y: str) -> np.ndarray:
+    """Map labels of ``var`` (y × x), with 'failed' / 'missing' where the point has no class."""
+    status = ds["status"].transpose(y, x).values
+    if var == "motion":
+        lab = np.vectorize(motion_label, otypes=[object])(ds["motion"].transpose(y, x).values)
+    elif var == "impact":
+        lab = ds["impact"].transpose(y, x).values.astype(object)
+    else:
+        raise ValueError(f"var={var!r} must be 'motion' or 'impact'")
+    return np.where(status == "failed", "failed", np.where(status == "missing", "missing", lab))
+
+
+def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None, branch: str | None = None):
+    """Colour map of ``var`` ('motion' or 'impact') over the two axes of a sweep Dataset; the Axes.
+
+    A continuation map (a ``branch`` dimension) shows ``branch`` (default the first) and marks
+    with a black dot every point where the up and down branches' classes differ (coexisting
+    branches, or a motion that did not settle the same way).
+    """
     import matplotlib.pyplot as plt
     from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     dims = [d for d in ds["status"].dims if d != "branch"]
-    if "branch" in ds["status"].dims:
-        ds = ds.isel(branch=0)
     if len(dims) != 2:
         raise ValueError(f"a class map needs a 2-D sweep, this one has axes {dims}")
     x = x or dims[0]
     y = y or dims[1]
-    status = ds["status"].transpose(y, x).values
+    differ = None
+    if "branch" in ds["status"].dims:
+        branches = [str(b) for b in ds["branch"].values]
+        if len(branches) == 2:
+            differ = _labels(ds.isel(branch=0), var, x, y) != _labels(ds.isel(branch=1), var, x, y)
+        ds = ds.sel(branch=branch or branches[0])
+    lab = _labels(ds, var, x, y)
     if var == "motion":
-        lab = np.vectorize(motion_label, otypes=[object])(ds["motion"].transpose(y, x).values)
-        lab = np.where(status == "failed", "failed", np.where(status == "missing", "missing", lab))
         classes = motion_classes(lab)
         colours = motion_colours(classes)
         title = "motion class (Poincaré period nT, QP, chaos)"
-    elif var == "impact":
-        lab = ds["impact"].transpose(y, x).values.astype(object)
-        lab = np.where(status == "failed", "failed", np.where(status == "missing", "missing", lab))
+    else:
         classes = [c for c in IMPACT_COLOURS if c in set(lab.ravel().tolist())]
         colours = [IMPACT_COLOURS[c] for c in classes]
         title = "impact class (paper: I none, II single-sided, III double-sided)"
-    else:
-        raise ValueError(f"var={var!r} must be 'motion' or 'impact'")
+    if "branch" in ds.coords:
+        title += f", {ds['branch'].item()} branch"
     code = np.vectorize({c: i for i, c in enumerate(classes)}.get)(lab).astype(float)
     if ax is None:
         ax = plt.figure(figsize=(7, 5)).add_subplot(111)
@@ -163,21 +188,21 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None)
     ax.set_ylabel(yl)
     ax.set_title(title, fontsize=9)
     counts = {c: int((lab == c).sum()) for c in classes}
-    ax.legend(
-        handles=[
-            Patch(facecolor=col, edgecolor="0.3", label=f"{c} ({counts[c]})")
-            for c, col in zip(classes, colours, strict=True)
-        ],
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=8,
-        frameon=False,
-    )
+    handles = [
+        Patch(facecolor=col, edgecolor="0.3", label=f"{c} ({counts[c]})")
+        for c, col in zip(classes, colours, strict=True)
+    ]
+    if differ is not None and differ.any():
+        jy, jx = np.nonzero(differ)
+        ax.plot(xv[jx], yv[jy], ".", color="k", ms=1.5, mew=0)
+        handles.append(Line2D([], [], ls="", marker=".", color="k", label=f"up ≠ down ({int(differ.sum())})"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     return ax
 
 
 def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) -> Path:
-    """Motion-class and impact-class maps of a 2-D sweep side by side, written as PNG to ``path``."""
+    """Motion-class and impact-class maps of a 2-D sweep side by side (one row per branch of a
+    continuation map), written as PNG to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,13 +210,19 @@ def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) 
 
     from .plots import save_png
 
-    fig, axs = plt.subplots(1, 2, figsize=(13, 4.8))
-    class_map(ds, "motion", axs[0], x, y)
-    class_map(ds, "impact", axs[1], x, y)
+    branches = [str(b) for b in ds["branch"].values] if "branch" in ds["status"].dims else [None]
+    fig, axs = plt.subplots(len(branches), 2, figsize=(13, 4.8 * len(branches)), squeeze=False)
+    for i, b in enumerate(branches):
+        class_map(ds, "motion", axs[i, 0], x, y, branch=b)
+        class_map(ds, "impact", axs[i, 1], x, y, branch=b)
     n = ds["status"].size
-    fig.suptitle(
-        f"{n} independent points from equilibrium; transient {ds.attrs.get('settings.t_transient')} s, "
-        f"{ds.attrs.get('settings.n_poincare')} Poincaré periods",
-        fontsize=9,
-    )
+    if ds.attrs.get("continuation"):
+        how = (f"{n} points: rows continued along {ds.attrs['continuation']} up and down; "
+               f"transients of at most {ds.attrs.get('settings.t_transient_cont')} s")
+        if float(ds.attrs.get("settings.settle_tol", 0) or 0) > 0:
+            how += f", ended once settled within {ds.attrs['settings.settle_tol']:g} x the attractor size"
+    else:
+        how = f"{n} independent points from equilibrium; transient {ds.attrs.get('settings.t_transient')} s"
+    fig.suptitle(f"{how}; up to {ds.attrs.get('settings.n_poincare')} Poincaré periods", fontsize=9)
+    fig.tight_layout()
     return save_png(fig, path)

@@ -4,11 +4,12 @@
 the FMU from the previous block's end state, sampled once per period T), and stops as soon as
 the Poincaré observables (:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and
 shaft twists) of the last periods repeat with a period n <= 32 within ``Settings.settle_tol`` ×
-the attractor's size (each observable's range over the block's last periods, sampled 8 times
-per period; ``settle_tol`` below the classification's ``tol``, so that a settled orbit passes the
-period test), or at the cap: the fixed transient of the
-studies (``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled
-nT point then records ``max(n_poincare_min, 8 n)`` Poincaré periods, enough for the period test
+the attractor's size (each observable's range over the last period of each block so far,
+sampled as the classification's window; the maps use the classification's own ``tol``, 1e-2: a slow bearing oscillation of
+~0.5 % of the attractor's size decays over hundreds of periods at some speeds, so a tighter
+tolerance rarely settles), or at the cap: the fixed transient of the studies (``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled
+nT point then records ``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window
+``max(2, n)`` periods: all of the orbit), enough for the period test
 (which needs 3 repetitions in the last half); a point that did not settle, or whose short record
 does not confirm the period, records the full ``n_poincare`` (chaos and quasi-periodic motion keep
 the studies' count, the 0-1 test and the LLE their input).
@@ -56,16 +57,17 @@ def run_settled(
     from .analysis.gearbox import observables
 
     n_cap = periods(p, t_cap, st)[0]
-    quiet = dataclasses.replace(st, n_window=4, samples_per_T=8, steps_per_T=1, lle_periods=0, settle_tol=0.0,
+    quiet = dataclasses.replace(st, n_window=1, steps_per_T=1, lle_periods=0, settle_tol=0.0,
                                 n_poincare=FIRST_BLOCK, n_poincare_min=FIRST_BLOCK)
     y, done, block, n = y0, 0, FIRST_BLOCK, None
     PO = np.empty((0, 14))
+    size = np.zeros(14)
     while done < n_cap:
         nb = max(2, min(block, n_cap - done))
-        blk = dataclasses.replace(quiet, n_poincare=nb, n_poincare_min=min(8, nb), n_window=min(4, nb))
+        blk = dataclasses.replace(quiet, n_poincare=nb, n_poincare_min=min(8, nb))
         r = runner.run_point(p, y, 0.0, blk)
         PO = np.vstack([PO, observables(p, r.tP, r.P[:, :16])])
-        size = np.ptp(observables(p, r.t, r.Yw), axis=0)
+        size = np.maximum(size, np.ptp(observables(p, r.t, r.Yw), axis=0))
         done += nb
         y = r.y_end
         n = settled_period(PO, st.settle_tol, size)
@@ -75,7 +77,8 @@ def run_settled(
     out_st = st
     if n is not None:
         k = min(st.n_poincare, max(st.n_poincare_min, 8 * n))
-        out_st = dataclasses.replace(st, n_poincare=k, n_window=min(st.n_window, k), n_poincare_min=min(8, k))
+        w = min(st.n_window, max(2, n), k)  # n periods of a settled nT orbit cover all of it
+        out_st = dataclasses.replace(st, n_poincare=k, n_window=w, n_poincare_min=min(8, k))
     r = runner.run_point(p, y, 0.0, out_st)
     c = classify(r, out_st)
     if n is not None and c["n"] < 0 and out_st.n_poincare < st.n_poincare:  # not confirmed: full count

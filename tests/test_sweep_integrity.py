@@ -4,6 +4,8 @@ worker; bad definitions are refused before any work; Dask and the local pool agr
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import shutil
 import signal
@@ -217,3 +219,89 @@ def test_bad_definitions_are_refused_before_any_work(tmp_path, fmu_path, args, f
     assert r.returncode == 2, r.stderr[-2000:]
     assert field in r.stderr and "Traceback" not in r.stderr
     assert not store.exists()  # nothing created, nothing computed
+
+
+# ------------------------------------------------------------------ settling transients, 2-D maps
+SETTLE = Settings(t_transient=1.0, t_transient_cont=1.0, n_poincare=100, n_window=2, samples_per_T=64,
+                  steps_per_T=1, settle_tol=1e-2, n_poincare_min=16)
+
+
+def test_a_settled_point_stops_early_and_keeps_its_class(fmu_path):
+    """A settled periodic orbit stops after the first block and records 16 periods; a continued
+    point has the class of the fixed transient; a chaotic one runs to the cap and keeps the full
+    count."""
+    from cosim.settle import FIRST_BLOCK, run_settled
+    from cosim.studies import FMURunner, classify, continue_state
+    from gearbox_fmu.parameters import Parameters
+
+    r = FMURunner(fmu_path)
+    try:
+        q, p = Parameters(omega1=300.0), Parameters(omega1=304.0)
+        y = r.run_point(q, None, 3.0, Settings(n_poincare=8, n_window=1, samples_per_T=8)).y_end
+        pt, c, used = run_settled(r, q, y, 1.0, SETTLE)  # already on its orbit
+        assert (c["settled"], c["n_periods"], len(pt.P)) == (1, 16, 16)
+        assert c["n_transient"] in (FIRST_BLOCK, 3 * FIRST_BLOCK)  # the first or second block (of 48)
+        assert c["motion"] == "1T" and used.n_poincare == 16 and used.n_window == 2
+        fixed = dataclasses.replace(SETTLE, settle_tol=0.0)
+        ref = r.run_point(p, continue_state(y, q, p), 1.0, fixed)
+        pt, c, used = run_settled(r, p, continue_state(y, q, p), 1.0, SETTLE)
+        want = classify(ref, fixed)
+        assert c["motion"] == want["motion"] == "1T" and c["impact"] == want["impact"]
+        assert c["n_transient"] <= math.ceil(1.0 / p.T - 1e-9) + 16
+        ch = Parameters(omega1=108.6)  # chaotic at Table 1 (the studies' Fig. 7)
+        pc, cc, _ = run_settled(r, ch, None, 1.0, SETTLE)
+        assert cc["settled"] == -1 and cc["n_periods"] == 100 == len(pc.P)
+        assert cc["n_transient"] == math.ceil(1.0 / ch.T - 1e-9)
+        assert cc["motion"] != "1T"
+    finally:
+        r.close()
+
+
+@pytest.fixture(scope="module")
+def small_map(tmp_path_factory, fmu_path):
+    spec = SweepSpec({"omega1": (300.0, 304.0, 308.0), "er": (30e-6, 40e-6)}, settings=SETTLE,
+                     fmu=str(fmu_path), continuation="omega1", n_chunks=1, display_units={"er": "um"})
+    rep = run_sweep(spec, tmp_path_factory.mktemp("map") / "store", workers=0, progress=False)
+    return spec, rep
+
+
+def test_a_map_has_both_branches_and_marks_where_they_differ(small_map, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    spec, rep = small_map
+    res = rep.result()
+    ds = res.ds
+    assert ds["status"].dims == ("branch", "omega1", "er") and (ds.status == "ok").all()
+    assert (ds.settled.values >= 1).any() and (ds.n_periods.values <= 100).all()
+    # rows are continued: one chunk per row and branch, positions 0, 1, 2 along ω
+    assert sorted(ds.position.sel(branch="up", er=30e-6).values) == [0, 1, 2]
+    ax = res.class_map("motion")
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert not any(s.startswith("up ≠ down") for s in labels) or (ds.motion[0] != ds.motion[1]).any()
+    changed = ds.copy(deep=True)
+    m = changed["motion"].values
+    m[1, 0, 0] = "chaotic" if m[0, 0, 0] != "chaotic" else "1T"  # the down branch differs at one point
+    m[1, 1:, :] = m[0, 1:, :]
+    m[1, 0, 1] = m[0, 0, 1]
+    changed["motion"].values[...] = m
+    ax = SweepResult(changed).class_map("motion")
+    assert "up ≠ down (1)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    png = res.plot_maps(tmp_path / "map.png")
+    assert png.stat().st_size > 10_000
+
+
+def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec, rep = small_map
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+        ) as cluster,
+        distributed.Client(cluster),
+    ):
+        d = run_sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+    a, b = rep.result().ds, d.result().ds
+    for k in ("poincare", "y_end", "n_transient", "n_periods", "settled", "k01"):
+        np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)
+    assert (a.motion.values == b.motion.values).all() and (a.impact.values == b.impact.values).all()

@@ -1,0 +1,125 @@
+"""Benchmark: a paper-grade 2-D map (cosim.maps preset) through the FMU, against the studies' costs.
+
+Runs the map (rows along ω continued up and down, settling transients, the studies'
+classification settings; all 100 rows, or ``--rows`` of them around Table 1's value) into a
+resumable store, then in the same run and on the same workers:
+
+- the Fig. 7 sweep at the map's speeds (the 1-D up/down continuation of the studies, fixed 3 s
+  transients and 100 Poincaré periods: the Table 1 row of the map, by the studies' method), and
+  the share of points where the map's motion and impact classes equal the study's (both branches);
+- the fixed-settings grid: ``--grid`` independent points from the equilibrium (4 s + 100 T);
+
+and prints the cost per point of each (wall x workers / points), the map's points/s, and the
+estimated time of the full 200 x 100 map and of a 1000 x 500 map on N workers.
+
+    .venv/bin/python benchmarks/bench_map.py [--preset omega-er] [--rows 100] [--workers 2]
+        [--store results/maps/omega-er] [--scheduler tcp://host:8786] [--figure map.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    from cosim.maps import FULL_SHAPE, PRESETS
+    from cosim.studies import DEFAULT_FMU
+    from cosim.sweep import run_sweep
+    from cosim.sweep_spec import SweepSpec
+    from gearbox_fmu.parameters import Parameters
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="omega-er")
+    ap.add_argument(
+        "--rows", type=int, default=FULL_SHAPE[1], help="rows of the second axis (around Table 1's value)"
+    )
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--store", type=Path, default=None, help="map store (default: a temporary folder)")
+    ap.add_argument("--figure", type=Path, default=None, help="write the map PNG here")
+    ap.add_argument("--grid", type=int, default=24, help="points of the fixed-settings grid (0: skip)")
+    ap.add_argument("--no-compare", action="store_true", help="skip the Fig. 7 sweep at the map's speeds")
+    a = ap.parse_args()
+    full = PRESETS[a.preset](fmu=str(DEFAULT_FMU))
+    xname, yname = full.names
+    y_all = np.asarray(full.axes[yname])
+    y_ref = getattr(Parameters(), yname)
+    i_ref = int(np.argmin(np.abs(y_all - y_ref)))
+    lo = max(0, min(i_ref - a.rows // 2, len(y_all) - a.rows))
+    rows = tuple(y_all[lo : lo + a.rows])
+    spec = dataclasses.replace(full, axes={xname: full.axes[xname], yname: rows})
+    tmp = tempfile.TemporaryDirectory(prefix="bench-map-")
+    store = a.store or Path(tmp.name) / "map"
+    print(f"map {a.preset}: {spec.shape[1]} x {spec.shape[2]} points x 2 branches = {spec.n_points}; "
+          f"{a.workers if a.scheduler is None else 'Dask'} workers; cpu_count {os.cpu_count()}; "
+          f"load {os.getloadavg()[0]:.1f}")
+    t0 = time.perf_counter()
+    rep = run_sweep(spec, store, scheduler=a.scheduler, workers=a.workers, desc=f"map {a.preset}")
+    t_map = time.perf_counter() - t0
+    print(rep)
+    res = rep.result()
+    ds = res.ds
+    n_w = rep.workers
+    per_map = float(np.nansum(ds["wall"].values)) / max(rep.computed, 1)
+    print(f"map: {t_map:.1f} s wall, {rep.computed / t_map:.2f} points/s on {n_w} workers; "
+          f"{per_map * 1e3:.1f} ms per point in the workers (transient periods: median "
+          f"{np.nanmedian(np.where(ds.n_transient.values >= 0, ds.n_transient.values, np.nan)):.0f}; "
+          f"settled {np.mean(ds.settled.values > 0):.0%} of the points)")
+    if a.figure:
+        print(f"wrote {res.plot_maps(a.figure)}")
+    per_fig7 = per_grid = float("nan")
+    if not a.no_compare:
+        from cosim.maps import MAP_SETTINGS
+
+        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0)
+        ref = SweepSpec({xname: full.axes[xname]}, Parameters(), fixed, fmu=spec.fmu, continuation=xname,
+                        n_chunks=spec.n_chunks)  # the same chunks: the same history along ω
+        t1 = time.perf_counter()
+        r7 = run_sweep(ref, Path(tmp.name) / "fig7", scheduler=a.scheduler, workers=a.workers,
+                       desc="Fig. 7 sweep at the map's speeds")
+        t7 = time.perf_counter() - t1
+        per_fig7 = float(np.nansum(r7.result().ds["wall"].values)) / r7.computed
+        st = r7.result().ds
+        row = ds.sel({yname: y_all[i_ref]})
+        same_m = row.motion.values == st.motion.values
+        same_i = row.impact.values == st.impact.values
+        print(f"Fig. 7 sweep at the map's {len(full.axes[xname])} speeds (fixed 3 s transients): "
+              f"{t7:.1f} s wall; {per_fig7 * 1e3:.1f} ms per point")
+        print(f"classes at the {same_m.size} shared points ({yname} = {y_all[i_ref]:g}, both branches): "
+              f"motion {same_m.mean():.1%}, impact {same_i.mean():.1%}, both {(same_m & same_i).mean():.1%} "
+              "(goal >= 98 %)")
+        up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
+        print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")
+    if a.grid > 0:
+        from cosim.maps import MAP_SETTINGS
+
+        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0)
+        w = np.linspace(full.axes[xname][0], full.axes[xname][-1], a.grid)
+        g = SweepSpec({xname: tuple(w)}, Parameters(), fixed, fmu=spec.fmu)
+        t2 = time.perf_counter()
+        rg = run_sweep(g, Path(tmp.name) / "grid", scheduler=a.scheduler, workers=a.workers,
+                       desc="fixed-settings grid")
+        tg = time.perf_counter() - t2
+        per_grid = float(np.nansum(rg.result().ds["wall"].values)) / rg.computed
+        print(f"fixed-settings grid ({a.grid} independent points, 4 s + 100 T from equilibrium): "
+              f"{tg:.1f} s wall; {per_grid * 1e3:.1f} ms per point")
+    fixed_s = max(t_map - per_map * rep.computed / n_w, 0.0)
+    n_full = 2 * FULL_SHAPE[0] * FULL_SHAPE[1]
+    print(f"per point [ms]: map {per_map * 1e3:.1f} | Fig. 7 sweep {per_fig7 * 1e3:.1f} | fixed grid "
+          f"{per_grid * 1e3:.1f}")
+    print(f"full {FULL_SHAPE[0]} x {FULL_SHAPE[1]} map (x 2 branches = {n_full} points): "
+          f"{fixed_s + per_map * n_full / n_w:.0f} s estimated on {n_w} workers (measured per-point cost "
+          f"x points / workers + {fixed_s:.1f} s fixed); goal 300 s, at most 600 s")
+    for n in (2, 8, 32, 128):
+        print(f"  1000 x 500 map on {n:3d} workers: {(fixed_s + per_map * 2 * 1000 * 500 / n) / 60:.0f} min")
+
+
+if __name__ == "__main__":
+    main()
