@@ -5,14 +5,15 @@ the FMU from the previous block's end state, sampled once per period T), and sto
 the Poincaré observables (:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and
 shaft twists) of the last periods repeat with a period n <= 32 within ``Settings.settle_tol`` ×
 the attractor's size (each observable's range over the last period of each block so far,
-sampled as the classification's window; the maps use the classification's own ``tol``, 1e-2: a slow bearing oscillation of
-~0.5 % of the attractor's size decays over hundreds of periods at some speeds, so a tighter
-tolerance rarely settles), or at the cap: the fixed transient of the studies (``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled
-nT point then records ``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window
-``max(2, n)`` periods: all of the orbit), enough for the period test
-(which needs 3 repetitions in the last half); a point that did not settle, or whose short record
-does not confirm the period, records the full ``n_poincare`` (chaos and quasi-periodic motion keep
-the studies' count, the 0-1 test and the LLE their input).
+sampled as the classification's window). The maps use the classification's own ``tol``, 1e-2:
+a slow bearing oscillation of ~0.5 % of the attractor's size decays over hundreds of periods at
+some speeds, so a tighter tolerance rarely settles. The cap is the studies' fixed transient
+(``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled nT point
+then records ``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window
+``max(2, n)`` periods: all of the orbit), enough for the period test (which needs 3 repetitions
+in the last half); a point that did not settle, or whose short record does not confirm the
+period, records the full ``n_poincare`` (chaos and quasi-periodic motion keep the studies'
+count, the 0-1 test and the LLE their input).
 """
 
 from __future__ import annotations
