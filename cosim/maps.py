@@ -1,26 +1,25 @@
 """2-D maps of motion and impact classes over two swept parameters (e.g. (ω1, er), (ω1, Tdr)).
 
-:data:`PRESETS` define the two maps of the project, each with a full and a quick resolution:
+:data:`PRESETS` define the two maps of the project, each with a full (200 × 100) and a quick
+(24 × 12) resolution. Both are continuation maps (:class:`cosim.sweep_spec.SweepSpec` with
+``continuation="omega1"``): every row of the second axis is swept along ω up and down, each
+point from its neighbour's end state as the studies do, one chunk (one task) per row and
+branch, so a map has 2 × 200 × 100 = 40 000 points. The classification settings are the
+studies' (:data:`MAP_SETTINGS`), with a transient that ends when the Poincaré sequence has
+settled (:mod:`cosim.settle`; capped at the studies' fixed transient) and a short record for a
+settled periodic point::
 
-- full (``quick=False``): 200 × 100 points, transient 3 s from equilibrium, 100 Poincaré
-  periods, 5-period window: 20 000 independent points. Not run in the tests. Cost estimate
-  from the quick run's per-point wall times (fit: ~1.0 s per point + 0.042 s per simulated
-  second, measured on this 2-CPU machine while shared with other jobs): ~6.5 CPU-hours for
-  (ω1, er), i.e. about 3 h on 2 local workers, or spread over a Dask cluster
-  (``--scheduler tcp://host:8786``); the store resumes after any interruption;
-- quick (``quick=True``): 24 × 12 = 288 points, transient 0.3 s, 100 Poincaré periods,
-  4-period window; measured: 161 s wall on 2 local workers (machine shared, load ~4.5), the
-  README figure::
+    gearbox-cosim sweep --preset omega-er --store results/maps/omega-er     # STORE/maps.png
+    gearbox-cosim sweep --preset omega-Tdr --store results/maps/omega-Tdr
+    gearbox-cosim sweep --preset omega-er --quick --store results/maps/omega-er-quick
 
-      gearbox-cosim sweep --preset omega-er --quick --store results/maps/omega-er-quick
-      gearbox-cosim sweep --preset omega-Tdr --quick --store results/maps/omega-Tdr-quick
-
-  (each writes STORE/maps.png). A short transient from equilibrium leaves slow transients
-  unsettled: quick maps show the structure, not the paper-grade classes.
+``benchmarks/bench_map.py`` measures a map (or some of its rows) against the Fig. 7 sweep at the
+map's speeds and the fixed-settings grid, and the class agreement on the row of Table 1's value.
 
 :func:`plot_maps` draws the motion class (1T, 2T, ..., QP, chaos, undecided, failed, one colour
-each) and the paper's impact class (I, II, III) side by side, with legends and units on the
-axes (display units: r/min or rad/s, µm, N·m; the data stay SI).
+each) and the paper's impact class (I, II, III) side by side, one row per branch, points where
+the branches differ marked, with legends and units on the axes (display units: r/min or rad/s,
+µm, N·m; the data stay SI).
 """
 
 from __future__ import annotations

@@ -83,6 +83,9 @@ def axis_values(name: str, values: Iterable[float], unit: str | None = None) -> 
         u_si, f = UNIT_FACTORS[unit]
         if u_si != si:
             raise ValueError(f"unit {unit!r} is a unit of {u_si}, but {name} is in {si}")
+    e = math.log10(f)
+    if e == round(e):  # a decimal prefix (µm, mm, kN·m): the correctly rounded value of 30e-6, not 30 * 1e-6
+        return tuple(float(f"{float(v)!r}e{int(round(e))}") for v in values)
     return tuple(float(v) * f for v in values)
 
 

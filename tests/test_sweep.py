@@ -19,7 +19,8 @@ import scipy.linalg  # noqa: F401  (before any FMU is loaded in this process)
 from cosim.maps import class_map, plot_maps
 from cosim.store import Store, StoreMismatchError
 from cosim.studies import FMURunner, Settings, run_case
-from cosim.sweep import SweepSpec, axis_values, open_store, parse_axis, run_sweep
+from cosim.sweep import open_store, parse_axis, run_sweep
+from cosim.sweep_spec import SweepSpec, axis_values
 from gearbox_fmu.parameters import Parameters
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,7 +43,7 @@ ST_ARGS = [
 def test_units_axes_and_hash():
     # unit conversion at the edge: 600 r/min = 20 pi rad/s, 30 µm = 3e-5 m
     assert axis_values("omega1", [600.0], "rpm")[0] == pytest.approx(20 * math.pi, rel=1e-12)
-    assert axis_values("er", [30.0], "um")[0] == pytest.approx(30e-6, rel=1e-12)
+    assert axis_values("er", [30.0], "um")[0] == 30e-6  # exactly Table 1's value, not 30 * 1e-6
     with pytest.raises(ValueError, match="unit of rad/s"):
         axis_values("er", [1.0], "rpm")
     with pytest.raises(KeyError, match="unknown sweep axis"):
