@@ -1,11 +1,12 @@
 """An operating point whose transient ends when its Poincaré sequence has settled (the 2-D maps).
 
-:func:`run_settled` runs the transient in blocks of 8, 16, 32, ... periods (each block one run of
-the FMU from the previous block's end state, sampled once per period T), and stops as soon as
-the Poincaré observables (:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and
-shaft twists) of the last periods repeat with a period n <= 32 within ``Settings.settle_tol`` ×
-the attractor's size (each observable's range over the last period of each block so far,
-sampled as the classification's window). The maps use the classification's own ``tol``, 1e-2:
+:func:`run_settled` runs the transient in blocks of 24, 48, 96, ... periods (each block one run of
+the FMU from the previous block's end state: its start in one communication step, its last 24
+periods sampled once per period T), and stops as soon as the Poincaré observables
+(:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and shaft twists) of those
+periods repeat with a period n <= 8 within ``Settings.settle_tol`` × the attractor's size
+(each observable's range over the first block's last period, sampled as the classification's
+window; a longer period runs to the cap). The maps use the classification's own ``tol``, 1e-2:
 a slow bearing oscillation of ~0.5 % of the attractor's size decays over hundreds of periods at
 some speeds, so a tighter tolerance rarely settles. The cap is the studies' fixed transient
 (``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled nT point
@@ -26,18 +27,19 @@ from gearbox_fmu.parameters import Parameters
 
 from .studies import PointResult, PointRunner, Settings, classify, periods
 
-#: the first transient block [periods]; each next block doubles
-FIRST_BLOCK = 8
+#: Poincaré samples at the end of every transient block (the settle test: periods n <= 8); the
+#: first block is this long, each next one twice the previous, its start run in one step
+SAMPLED = 24
 
 
 def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
     """The period n <= 32 with which the latest Poincaré observables ``PO`` repeat within ``tol``
-    × the attractor ``size`` (per observable, as the classification compares them): the last 8,
-    24 or 96 points tested for n <= 2, 8, 32 (3 repetitions at least, every compared point within
-    the tolerance), so that older transient points do not count; or None."""
+    × the attractor ``size`` (per observable, as the classification compares them): the last 8 or
+    24 points tested for n <= 2 or 8 (3 repetitions at least, every compared point within the
+    tolerance), so that older transient points do not count; or None."""
     from .analysis import poincare_period
 
-    for L in (8, 24, 96):
+    for L in (8, 24):
         if len(PO) < L:
             break
         per = poincare_period(PO[-L:], tol=tol, n_max=L // 3, size=size, tail=1.0)
@@ -59,15 +61,16 @@ def run_settled(
 
     n_cap = periods(p, t_cap, st)[0]
     quiet = dataclasses.replace(st, n_window=1, steps_per_T=1, lle_periods=0, settle_tol=0.0,
-                                n_poincare=FIRST_BLOCK, n_poincare_min=FIRST_BLOCK)
-    y, done, block, n = y0, 0, FIRST_BLOCK, None
-    PO = np.empty((0, 14))
+                                n_poincare=SAMPLED, n_poincare_min=2)
+    y, done, block, n = y0, 0, SAMPLED, None
     size = np.zeros(14)
     while done < n_cap:
         nb = max(2, min(block, n_cap - done))
-        blk = dataclasses.replace(quiet, n_poincare=nb, n_poincare_min=min(8, nb))
-        r = runner.run_point(p, y, 0.0, blk)
-        PO = np.vstack([PO, observables(p, r.tP, r.P[:, :16])])
+        ns = min(SAMPLED, nb)
+        fine = st.samples_per_T if done == 0 else 8  # the attractor's size from the first block
+        blk = dataclasses.replace(quiet, n_poincare=ns, samples_per_T=fine)
+        r = runner.run_point(p, y, (nb - ns) * p.T, blk)  # the rest of the block in one step
+        PO = observables(p, r.tP, r.P[:, :16])
         size = np.maximum(size, np.ptp(observables(p, r.t, r.Yw), axis=0))
         done += nb
         y = r.y_end

@@ -230,7 +230,7 @@ def test_a_settled_point_stops_early_and_keeps_its_class(fmu_path):
     """A settled periodic orbit stops after the first block and records 16 periods; a continued
     point has the class of the fixed transient; a chaotic one runs to the cap and keeps the full
     count."""
-    from cosim.settle import FIRST_BLOCK, run_settled
+    from cosim.settle import SAMPLED, run_settled
     from cosim.studies import FMURunner, classify, continue_state
     from gearbox_fmu.parameters import Parameters
 
@@ -240,7 +240,7 @@ def test_a_settled_point_stops_early_and_keeps_its_class(fmu_path):
         y = r.run_point(q, None, 3.0, Settings(n_poincare=8, n_window=1, samples_per_T=8)).y_end
         pt, c, used = run_settled(r, q, y, 1.0, SETTLE)  # already on its orbit
         assert (c["settled"], c["n_periods"], len(pt.P)) == (1, 16, 16)
-        assert c["n_transient"] in (FIRST_BLOCK, 3 * FIRST_BLOCK)  # the first or second block (of 48)
+        assert c["n_transient"] == SAMPLED  # the first block
         assert c["motion"] == "1T" and used.n_poincare == 16 and used.n_window == 2
         fixed = dataclasses.replace(SETTLE, settle_tol=0.0)
         ref = r.run_point(p, continue_state(y, q, p), 1.0, fixed)
