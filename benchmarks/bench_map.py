@@ -82,8 +82,8 @@ def main() -> None:
         ref = SweepSpec({xname: full.axes[xname]}, Parameters(), fixed, fmu=spec.fmu, continuation=xname,
                         n_chunks=spec.n_chunks)  # the same chunks: the same history along ω
         t1 = time.perf_counter()
-        r7 = run_sweep(ref, (a.store.parent / (a.store.name + "-fig7")) if a.store else Path(tmp.name) / "fig7",
-                       scheduler=a.scheduler, workers=a.workers,
+        ref_store = a.store.parent / (a.store.name + "-fig7") if a.store else Path(tmp.name) / "fig7"
+        r7 = run_sweep(ref, ref_store, scheduler=a.scheduler, workers=a.workers,
                        desc="Fig. 7 sweep at the map's speeds")
         t7 = time.perf_counter() - t1
         per_fig7 = float(np.nansum(r7.result().ds["wall"].values)) / r7.computed
