@@ -318,6 +318,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
 
 def main(args: argparse.Namespace) -> int:
     """Run (or resume) the sweep, then draw the class maps of a 2-D sweep."""
+    from .executor import WorkerError
     from .maps import plot_maps
     from .store import StoreBusyError, StoreMismatchError
 
@@ -335,7 +336,7 @@ def main(args: argparse.Namespace) -> int:
             )
             print(rep, flush=True)
             ds = rep.dataset()
-    except (ValueError, KeyError, FileNotFoundError, StoreMismatchError, StoreBusyError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, StoreMismatchError, StoreBusyError, WorkerError) as exc:
         print(f"gearbox-cosim sweep: error: {exc}", file=sys.stderr)
         return 2
     ok = int((ds["status"] == "ok").sum())
