@@ -43,7 +43,7 @@ QUICK_SHAPE = (24, 12)
 #: transient that ends when settled (cosim.settle): the cap is the studies' fixed transient
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
-    settle_tol=1e-2, n_poincare_min=16,
+    settle_tol=1e-2, n_poincare_min=50,
 )
 
 #: fixed colours of the non-periodic classes
@@ -159,18 +159,20 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None,
     x = x or dims[0]
     y = y or dims[1]
     differ = None
+    every = None  # the labels of all branches: the same colour for a class in every panel
     if "branch" in ds["status"].dims:
         branches = [str(b) for b in ds["branch"].values]
+        every = np.stack([_labels(ds.isel(branch=k), var, x, y) for k in range(len(branches))])
         if len(branches) == 2:
-            differ = _labels(ds.isel(branch=0), var, x, y) != _labels(ds.isel(branch=1), var, x, y)
+            differ = every[0] != every[1]
         ds = ds.sel(branch=branch or branches[0])
     lab = _labels(ds, var, x, y)
     if var == "motion":
-        classes = motion_classes(lab)
+        classes = motion_classes(lab if every is None else every)
         colours = motion_colours(classes)
         title = "motion class (Poincaré period nT, QP, chaos)"
     else:
-        classes = [c for c in IMPACT_COLOURS if c in set(lab.ravel().tolist())]
+        classes = [c for c in IMPACT_COLOURS if c in set((lab if every is None else every).ravel().tolist())]
         colours = [IMPACT_COLOURS[c] for c in classes]
         title = "impact class (paper: I none, II single-sided, III double-sided)"
     if "branch" in ds.coords:
