@@ -195,7 +195,7 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None,
     ]
     if differ is not None and differ.any():
         jy, jx = np.nonzero(differ)
-        ax.plot(xv[jx], yv[jy], ".", color="k", ms=1.5, mew=0)
+        ax.plot(xv[jx], yv[jy], ".", color="k", ms=max(1.5, min(6.0, 120.0 / len(xv))), mew=0)
         handles.append(Line2D([], [], ls="", marker=".", color="k", label=f"up ≠ down ({int(differ.sum())})"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     return ax
