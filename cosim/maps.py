@@ -1,26 +1,25 @@
 """2-D maps of motion and impact classes over two swept parameters (e.g. (ω1, er), (ω1, Tdr)).
 
-:data:`PRESETS` define the two maps of the project, each with a full and a quick resolution:
+:data:`PRESETS` define the two maps of the project, each with a full (200 × 100) and a quick
+(24 × 12) resolution. Both are continuation maps (:class:`cosim.sweep_spec.SweepSpec` with
+``continuation="omega1"``): every row of the second axis is swept along ω up and down, each
+point from its neighbour's end state as the studies do, one chunk (one task) per row and
+branch, so a map has 2 × 200 × 100 = 40 000 points. The classification settings are the
+studies' (:data:`MAP_SETTINGS`), with a transient that ends when the Poincaré sequence has
+settled (:mod:`cosim.settle`; capped at the studies' fixed transient) and a short record for a
+settled periodic point::
 
-- full (``quick=False``): 200 × 100 points, transient 3 s from equilibrium, 100 Poincaré
-  periods, 5-period window: 20 000 independent points. Not run in the tests. Cost estimate
-  from the quick run's per-point wall times (fit: ~1.0 s per point + 0.042 s per simulated
-  second, measured on this 2-CPU machine while shared with other jobs): ~6.5 CPU-hours for
-  (ω1, er), i.e. about 3 h on 2 local workers, or spread over a Dask cluster
-  (``--scheduler tcp://host:8786``); the store resumes after any interruption;
-- quick (``quick=True``): 24 × 12 = 288 points, transient 0.3 s, 100 Poincaré periods,
-  4-period window; measured: 161 s wall on 2 local workers (machine shared, load ~4.5), the
-  README figure::
+    gearbox-cosim sweep --preset omega-er --store results/maps/omega-er     # STORE/maps.png
+    gearbox-cosim sweep --preset omega-Tdr --store results/maps/omega-Tdr
+    gearbox-cosim sweep --preset omega-er --quick --store results/maps/omega-er-quick
 
-      gearbox-cosim sweep --preset omega-er --quick --store results/maps/omega-er-quick
-      gearbox-cosim sweep --preset omega-Tdr --quick --store results/maps/omega-Tdr-quick
-
-  (each writes STORE/maps.png). A short transient from equilibrium leaves slow transients
-  unsettled: quick maps show the structure, not the paper-grade classes.
+``benchmarks/bench_map.py`` measures a map (or some of its rows) against the Fig. 7 sweep at the
+map's speeds and the fixed-settings grid, and the class agreement on the row of Table 1's value.
 
 :func:`plot_maps` draws the motion class (1T, 2T, ..., QP, chaos, undecided, failed, one colour
-each) and the paper's impact class (I, II, III) side by side, with legends and units on the
-axes (display units: r/min or rad/s, µm, N·m; the data stay SI).
+each) and the paper's impact class (I, II, III) side by side, one row per branch, points where
+the branches differ marked, with legends and units on the axes (display units: r/min or rad/s,
+µm, N·m; the data stay SI).
 """
 
 from __future__ import annotations
@@ -35,11 +34,17 @@ import numpy as np
 from gearbox_fmu.parameters import Parameters
 
 from .studies import DEFAULT_FMU, Settings
+from .sweep_spec import UNIT_LABELS, SweepSpec, axis_values, si_unit
 
 FULL_SHAPE = (200, 100)
 QUICK_SHAPE = (24, 12)
-FULL_SETTINGS = Settings(t_transient=3.0, n_poincare=100, n_window=5, samples_per_T=160)
-QUICK_SETTINGS = Settings(t_transient=0.3, n_poincare=100, n_window=4, samples_per_T=160)
+#: the studies' classification settings (the full reproduction's sweeps: 4 s from the equilibrium,
+#: 3 s continued, 100 Poincaré periods, 6-period window at T/160, LLE over 100 periods) with a
+#: transient that ends when settled (cosim.settle): the cap is the studies' fixed transient
+MAP_SETTINGS = Settings(
+    t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
+    settle_tol=1e-2, n_poincare_min=50,
+)
 
 #: fixed colours of the non-periodic classes
 SPECIAL = {
@@ -60,24 +65,25 @@ _NT_COLOURS = ("#2166ac", "#67a9cf", "#5aae61", "#9970ab", "#35978f", "#c51b7d",
 
 
 def _preset(x: tuple[str, float, float, str], y: tuple[str, float, float, str]) -> Callable:
-    def make(quick: bool = False, fmu: str = str(DEFAULT_FMU)):
-        from .sweep import SweepSpec, axis_values
-
+    def make(quick: bool = False, fmu: str = str(DEFAULT_FMU)) -> SweepSpec:
         nx, ny = QUICK_SHAPE if quick else FULL_SHAPE
         axes, units = {}, {}
         for (name, a, b, unit), n in ((x, nx), (y, ny)):
             axes[name] = axis_values(name, np.linspace(a, b, n), unit)
             units[name] = unit
-        st = QUICK_SETTINGS if quick else FULL_SETTINGS
-        return SweepSpec(axes, Parameters(), st, fmu=fmu, display_units=units)
+        return SweepSpec(axes, Parameters(), MAP_SETTINGS, fmu=fmu, display_units=units, continuation=x[0],
+                         n_chunks=1)
 
     return make
 
 
-#: name -> function(quick, fmu) -> SweepSpec; ranges of the paper's studies (Figs 7, 11, 15)
+#: name -> function(quick, fmu) -> SweepSpec: rows along ω continued up and down (one chunk per row
+#: and branch), ranges of the paper's studies (Figs 7, 11, 15); each second axis holds Table 1's
+#: value (e_r = 30 µm: 10, 15, ..., 505 µm; T_dr = 300 N·m: 0, 10, ..., 990 N·m), so that its row
+#: is the Fig. 7 sweep at the map's speeds
 PRESETS: dict[str, Callable] = {
-    "omega-er": _preset(("omega1", 50.0, 900.0, "rad/s"), ("er", 10.0, 500.0, "um")),
-    "omega-Tdr": _preset(("omega1", 50.0, 900.0, "rad/s"), ("Tdr", 0.0, 900.0, "N.m")),
+    "omega-er": _preset(("omega1", 50.0, 900.0, "rad/s"), ("er", 10.0, 505.0, "um")),
+    "omega-Tdr": _preset(("omega1", 50.0, 900.0, "rad/s"), ("Tdr", 0.0, 990.0, "N.m")),
 }
 
 
@@ -108,8 +114,6 @@ def motion_colours(classes: list[str]) -> list[str]:
 
 def _axis(ds, name: str) -> tuple[np.ndarray, str]:
     """Display values and label of an axis: '<description> <name> [unit]'."""
-    from .sweep import UNIT_LABELS, axis_values, si_unit
-
     units = json.loads(ds.attrs.get("display_units", "{}"))
     si = si_unit(name)
     unit = units.get(name) or {"m": "um", "N.m": "N.m"}.get(si, si)
@@ -125,32 +129,54 @@ def _edges(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * v[0] - m[0]], m, [2 * v[-1] - m[-1]]])
 
 
-def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None):
-    """Colour map of ``var`` ('motion' or 'impact') over the two axes of a sweep Dataset; the Axes."""
+def _labels(ds, var: str, x: str, y: str) -> np.ndarray:
+    """Map labels of ``var`` (y × x), with 'failed' / 'missing' where the point has no class."""
+    status = ds["status"].transpose(y, x).values
+    if var == "motion":
+        lab = np.vectorize(motion_label, otypes=[object])(ds["motion"].transpose(y, x).values)
+    elif var == "impact":
+        lab = ds["impact"].transpose(y, x).values.astype(object)
+    else:
+        raise ValueError(f"var={var!r} must be 'motion' or 'impact'")
+    return np.where(status == "failed", "failed", np.where(status == "missing", "missing", lab))
+
+
+def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None, branch: str | None = None):
+    """Colour map of ``var`` ('motion' or 'impact') over the two axes of a sweep Dataset; the Axes.
+
+    A continuation map (a ``branch`` dimension) shows ``branch`` (default the first) and marks
+    with a black dot every point where the up and down branches' classes differ (coexisting
+    branches, or a motion that did not settle the same way).
+    """
     import matplotlib.pyplot as plt
     from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    dims = list(ds["status"].dims)
+    dims = [d for d in ds["status"].dims if d != "branch"]
     if len(dims) != 2:
         raise ValueError(f"a class map needs a 2-D sweep, this one has axes {dims}")
     x = x or dims[0]
     y = y or dims[1]
-    status = ds["status"].transpose(y, x).values
+    differ = None
+    every = None  # the labels of all branches: the same colour for a class in every panel
+    if "branch" in ds["status"].dims:
+        branches = [str(b) for b in ds["branch"].values]
+        every = np.stack([_labels(ds.isel(branch=k), var, x, y) for k in range(len(branches))])
+        if len(branches) == 2:
+            differ = every[0] != every[1]
+        ds = ds.sel(branch=branch or branches[0])
+    lab = _labels(ds, var, x, y)
     if var == "motion":
-        lab = np.vectorize(motion_label, otypes=[object])(ds["motion"].transpose(y, x).values)
-        lab = np.where(status == "failed", "failed", np.where(status == "missing", "missing", lab))
-        classes = motion_classes(lab)
+        classes = motion_classes(lab if every is None else every)
         colours = motion_colours(classes)
         title = "motion class (Poincaré period nT, QP, chaos)"
-    elif var == "impact":
-        lab = ds["impact"].transpose(y, x).values.astype(object)
-        lab = np.where(status == "failed", "failed", np.where(status == "missing", "missing", lab))
-        classes = [c for c in IMPACT_COLOURS if c in set(lab.ravel().tolist())]
+    else:
+        classes = [c for c in IMPACT_COLOURS if c in set((lab if every is None else every).ravel().tolist())]
         colours = [IMPACT_COLOURS[c] for c in classes]
         title = "impact class (paper: I none, II single-sided, III double-sided)"
-    else:
-        raise ValueError(f"var={var!r} must be 'motion' or 'impact'")
+    if "branch" in ds.coords:
+        title += f", {ds['branch'].item()} branch"
     code = np.vectorize({c: i for i, c in enumerate(classes)}.get)(lab).astype(float)
     if ax is None:
         ax = plt.figure(figsize=(7, 5)).add_subplot(111)
@@ -163,21 +189,21 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None)
     ax.set_ylabel(yl)
     ax.set_title(title, fontsize=9)
     counts = {c: int((lab == c).sum()) for c in classes}
-    ax.legend(
-        handles=[
-            Patch(facecolor=col, edgecolor="0.3", label=f"{c} ({counts[c]})")
-            for c, col in zip(classes, colours, strict=True)
-        ],
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=8,
-        frameon=False,
-    )
+    handles = [
+        Patch(facecolor=col, edgecolor="0.3", label=f"{c} ({counts[c]})")
+        for c, col in zip(classes, colours, strict=True)
+    ]
+    if differ is not None and differ.any():
+        jy, jx = np.nonzero(differ)
+        ax.plot(xv[jx], yv[jy], ".", color="k", ms=max(1.5, min(6.0, 120.0 / len(xv))), mew=0)
+        handles.append(Line2D([], [], ls="", marker=".", color="k", label=f"up ≠ down ({int(differ.sum())})"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     return ax
 
 
 def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) -> Path:
-    """Motion-class and impact-class maps of a 2-D sweep side by side, written as PNG to ``path``."""
+    """Motion-class and impact-class maps of a 2-D sweep side by side (one row per branch of a
+    continuation map), written as PNG to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,13 +211,19 @@ def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) 
 
     from .plots import save_png
 
-    fig, axs = plt.subplots(1, 2, figsize=(13, 4.8))
-    class_map(ds, "motion", axs[0], x, y)
-    class_map(ds, "impact", axs[1], x, y)
+    branches = [str(b) for b in ds["branch"].values] if "branch" in ds["status"].dims else [None]
+    fig, axs = plt.subplots(len(branches), 2, figsize=(13, 4.8 * len(branches)), squeeze=False)
+    for i, b in enumerate(branches):
+        class_map(ds, "motion", axs[i, 0], x, y, branch=b)
+        class_map(ds, "impact", axs[i, 1], x, y, branch=b)
     n = ds["status"].size
-    fig.suptitle(
-        f"{n} independent points from equilibrium; transient {ds.attrs.get('settings.t_transient')} s, "
-        f"{ds.attrs.get('settings.n_poincare')} Poincaré periods",
-        fontsize=9,
-    )
+    if ds.attrs.get("continuation"):
+        how = (f"{n} points: rows continued along {ds.attrs['continuation']} up and down; "
+               f"transients of at most {ds.attrs.get('settings.t_transient_cont')} s")
+        if float(ds.attrs.get("settings.settle_tol", 0) or 0) > 0:
+            how += f", ended once settled within {ds.attrs['settings.settle_tol']:g} x the attractor size"
+    else:
+        how = f"{n} independent points from equilibrium; transient {ds.attrs.get('settings.t_transient')} s"
+    fig.suptitle(f"{how}; up to {ds.attrs.get('settings.n_poincare')} Poincaré periods", fontsize=9)
+    fig.tight_layout()
     return save_png(fig, path)
