@@ -21,10 +21,10 @@ import textwrap
 import time
 from pathlib import Path
 
-import scipy.linalg  # noqa: F401  (before any FMU: see the pythonfmu heap-corruption note)
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+import cosim  # noqa: F401  (its one documented preload, before any pythonfmu FMU)
 from fmu_src.build import ROOT, build_fmu
 
 GEARBOX = ROOT / "build" / "GearRotorBearing.fmu"

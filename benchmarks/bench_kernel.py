@@ -30,8 +30,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from gearbox_fmu import model, solve
-from gearbox_fmu.integrate import grid_step
+from gearbox_fmu import grid_step, model, solve
 from gearbox_fmu.parameters import RPM, Parameters
 
 TOL = 1e-6

@@ -18,7 +18,8 @@ import os
 import time
 
 import numpy as np
-import scipy.linalg  # noqa: F401  (before any pythonfmu FMU)
+
+import cosim  # noqa: F401  (its one documented preload, before any pythonfmu FMU)
 
 
 def main() -> None:

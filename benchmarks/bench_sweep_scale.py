@@ -19,7 +19,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg  # noqa: F401  (before any FMU)
+
+import cosim  # noqa: F401  (its one documented preload, before any pythonfmu FMU)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 

@@ -15,6 +15,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -189,13 +190,14 @@ def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = Tr
     """Run everything in ``plan`` on one executor, save data under ``out/data``.
 
     The sweeps' points go to resumable stores under ``out/data/stores`` (a killed reproduction
-    run again with the same plan computes only the missing points); each sweep is also written
-    as one netCDF file, ``out/data/sweep_<figure>_<control>.nc``.
+    run again with the same plan and the same FMU build computes only the missing points; a store
+    of another plan or build is replaced); each sweep is also written as one netCDF file,
+    ``out/data/sweep_<figure>_<control>.nc``.
     """
     from tqdm.auto import tqdm
 
     from .executor import Executor
-    from .store import write_netcdf
+    from .store import StoreMismatchError, write_netcdf
     from .sweep import sweep
     from .sweep_tasks import close_runner
 
@@ -221,18 +223,15 @@ def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = Tr
         timings["operating points"] = time.perf_counter() - t0
         for sp in plan.sweeps:
             ta = time.perf_counter()
-            res = sweep(
-                sp.control,
-                sp.values,
-                Parameters().replace(**sp.base),
-                plan.sweep_settings,
-                n_chunks=plan.n_chunks,
-                workers=ex,
-                fmu=fmu,
-                progress=progress,
-                desc=f"{sp.name}: {sp.control} up/down",
-                store=data / "stores" / sp.name,
-            )
+            kw = dict(n_chunks=plan.n_chunks, workers=ex, fmu=fmu, progress=progress,
+                      desc=f"{sp.name}: {sp.control} up/down", store=data / "stores" / sp.name)
+            args = (sp.control, sp.values, Parameters().replace(**sp.base), plan.sweep_settings)
+            try:
+                res = sweep(*args, **kw)
+            except StoreMismatchError as exc:  # this run's own store, of another plan or FMU build
+                print(f"{sp.name}: starting afresh ({exc})")
+                shutil.rmtree(data / "stores" / sp.name)
+                res = sweep(*args, **kw)
             res.ds.attrs["figure"] = sp.name
             sweeps[sp.name] = res
             res.save(data / f"sweep_{sp.name}_{sp.control}.nc")

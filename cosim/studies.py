@@ -235,7 +235,7 @@ def rigid_coordinate(p: Parameters, y: np.ndarray, rates: bool = True) -> float:
     return float(w @ q / (w @ np.array([1.0, 1.0, n, n])))
 
 
-def continue_state(y_end: np.ndarray, p_old: Parameters, p_new: Parameters) -> np.ndarray:
+def continue_state(y_end: np.ndarray, p_new: Parameters) -> np.ndarray:
     """Start state for the next point of a sweep: the previous end state, with the free rotation
     (spec "The free rotation") reset: its speed set to the new parameters' drift-free value,
     and, when rb1 = rb2 and z1 = z2 (every angle then has period 2π), its angle brought back by
@@ -251,7 +251,6 @@ def continue_state(y_end: np.ndarray, p_old: Parameters, p_new: Parameters) -> n
     if p_new.rb1 == p_new.rb2 and p_new.z1 == p_new.z2:
         k = round(rigid_coordinate(p_new, y, rates=False) / (2 * math.pi))
         y[:8] -= rigid_mode_speeds(p_new, 2 * math.pi * k)  # (same shape for angles)
-    _ = p_old
     return y
 
 

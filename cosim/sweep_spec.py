@@ -129,7 +129,7 @@ def point_cost(base: Parameters, control: str, st: Settings):
     """Cost model of a continued point for :func:`chunks`: its internal integration steps, weighted
     for the impacts' crossings (:data:`CROSSING_STEPS` per mesh period), plus a fixed overhead
     (:data:`POINT_OVERHEAD_STEPS`)."""
-    from gearbox_fmu.integrate import grid_step
+    from gearbox_fmu import grid_step
 
     def cost(value: float) -> float:
         p = point_params(base, control, value)
@@ -162,6 +162,19 @@ class Task:
     position0: int = 0
     labels: tuple[str, int] = ("", -1)
     spectra: tuple[str, ...] = ()
+
+
+def fmu_guid(path: str | Path) -> str:
+    """The FMU's ``guid`` (a new one at every build), so that a store written with another build
+    of the FMU is not resumed as if it were this one's; "" when the file cannot be read."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            return ET.fromstring(z.read("modelDescription.xml")).get("guid", "")
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return ""
 
 
 @dataclass(frozen=True)
@@ -280,6 +293,7 @@ class SweepSpec:
             "base": self.base.as_dict(),
             "settings": self.settings.as_dict(),
             "fmu": Path(self.fmu).name,
+            "fmu_guid": fmu_guid(self.fmu),
             "continuation": self.continuation,
             "branches": list(self.branches) if self.continuation else [],
             "n_chunks": int(self.n_chunks) if self.continuation else 0,

@@ -82,9 +82,7 @@ def run_task(task: Task, emit) -> None:
     library = os.path.dirname(gearbox_fmu.__file__)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     branch, chunk = task.labels
-    y0 = p_prev = None
-    if task.start is not None:
-        y0, p_prev = np.asarray(task.start[0], float), Parameters(**task.start[1])
+    y0 = None if task.start is None else np.asarray(task.start[0], float)  # (state, its params)
     position = task.position0
     for index, params in zip(task.indices, task.params, strict=True):
         t0 = time.perf_counter()
@@ -97,7 +95,7 @@ def run_task(task: Task, emit) -> None:
             run = runner(st, task.fmu)
             if y0 is None:
                 position = 0
-            start = None if y0 is None else continue_state(y0, p_prev, p)
+            start = None if y0 is None else continue_state(y0, p)
             t_tr = st.t_transient if y0 is None else st.t_transient_cont
             if st.settle_tol > 0:
                 r, classes, rst = run_settled(run, p, start, t_tr, st)
@@ -108,12 +106,12 @@ def run_task(task: Task, emit) -> None:
             rec.update(reduce_point(r, rst, task.spectra, classes))
             rec.update(status="ok", error="", position=position)
             if task.continued:
-                y0, p_prev = r.y_end, p
+                y0 = r.y_end
         except Exception as exc:  # the point failed: record why, keep going
             rec.update(
                 status="failed", error=f"{type(exc).__name__}: {exc}", motion="failed", position=position
             )
-            y0 = p_prev = None
+            y0 = None
         rec["wall"] = time.perf_counter() - t0
         position += 1
         emit(rec)

@@ -13,7 +13,7 @@ from typing import Any
 
 from .parameters import RPM, Parameters
 
-_LAZY = {"H_MAX": "integrate", "Solution": "solution", "solve": "solution",
+_LAZY = {"H_MAX": "integrate", "grid_step": "integrate", "Solution": "solution", "solve": "solution",
          "PeriodMap": "period", "period_map": "period", "state_scales": "period"}
 
 __all__ = ["RPM", "Parameters", *_LAZY]

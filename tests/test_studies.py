@@ -109,7 +109,7 @@ def test_tdr_continuation_sets_the_new_drift_free_speed_and_wraps_the_angle():
     y = np.linspace(-1e-5, 1e-5, 16)
     y[[0, 3, 6, 7]] += 7 * 2 * np.pi + 0.1  # seven turns of the free rotation plus a bit
     y[[8, 11, 14, 15]] += 3.0  # a rigid-body speed picked up on the way
-    y1 = continue_state(y, p0, p1)
+    y1 = continue_state(y, p1)
     psi_dot = (
         p0.Jd * y1[8]
         + (p0.J1 + p0.m1 * p0.rho1**2) * y1[11]

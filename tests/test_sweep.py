@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.linalg  # noqa: F401  (before any FMU is loaded in this process)
 
+import cosim  # noqa: F401  (its one documented preload, before any pythonfmu FMU)
 from cosim.maps import class_map, plot_maps
 from cosim.store import Store, StoreMismatchError
 from cosim.studies import FMURunner, Settings, run_case

@@ -243,8 +243,8 @@ def test_a_settled_point_stops_early_and_keeps_its_class(fmu_path):
         assert c["n_transient"] == SAMPLED  # the first block
         assert c["motion"] == "1T" and used.n_poincare == 16 and used.n_window == 2
         fixed = dataclasses.replace(SETTLE, settle_tol=0.0)
-        ref = r.run_point(p, continue_state(y, q, p), 1.0, fixed)
-        pt, c, used = run_settled(r, p, continue_state(y, q, p), 1.0, SETTLE)
+        ref = r.run_point(p, continue_state(y, p), 1.0, fixed)
+        pt, c, used = run_settled(r, p, continue_state(y, p), 1.0, SETTLE)
         want = classify(ref, fixed)
         assert c["motion"] == want["motion"] == "1T" and c["impact"] == want["impact"]
         assert c["n_transient"] <= math.ceil(1.0 / p.T - 1e-9) + 16

@@ -1,0 +1,31 @@
+"""A sweep's definition covers the FMU build it ran with (its guid): another build's store is not resumed."""
+
+from __future__ import annotations
+
+import zipfile
+
+from cosim.sweep_spec import SweepSpec, fmu_guid
+
+
+def _copy_with_guid(src, dst, guid: str) -> None:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                old = fmu_guid(src)
+                assert old and old.encode() in data
+                data = data.replace(old.encode(), guid.encode())
+            zout.writestr(item, data)
+
+
+def test_digest_follows_the_fmu_build(fmu_path, tmp_path):
+    a, b = tmp_path / "a" / "GearRotorBearing.fmu", tmp_path / "b" / "GearRotorBearing.fmu"
+    guids = ("{00000000-0000-0000-0000-00000000000a}", "{00000000-0000-0000-0000-00000000000b}")
+    for path, guid in zip((a, b), guids, strict=True):
+        path.parent.mkdir()
+        _copy_with_guid(fmu_path, path, guid)
+    axes = {"omega1": (100.0, 200.0)}
+    assert fmu_guid(a) != fmu_guid(b)
+    assert SweepSpec(axes, fmu=str(a)).digest() != SweepSpec(axes, fmu=str(b)).digest()
+    assert SweepSpec(axes, fmu=str(a)).digest() == SweepSpec(axes, fmu=str(a)).digest()
+    assert fmu_guid(tmp_path / "missing.fmu") == ""
