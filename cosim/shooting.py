@@ -1,0 +1,279 @@
+"""Shooting for nT-periodic orbits of the gearbox through its FMU, and their Floquet multipliers.
+
+The n-period map y(0) ↦ y(nT) is one FMU run (:class:`cosim.orbit_fmu.PeriodMapFMU`); the
+forcing of eq. (7) and e(t) has the same phase at every multiple of T, so every evaluation
+starts at t = 0.
+
+**The free rotation** (spec "The free rotation"): the torsional chain has no ground, so the
+rigid-body mode ψ (θd = θ1 = ψ, θ2 = θg = ψ rb1/rb2) has zero stiffness. The state is written
+in coordinates z = L y split from it (:class:`RigidSplit`): 14 free coordinates ξ (the complement
+of the rigid mode, orthonormal in the scaled norm of :func:`cosim.analysis.gearbox.state_scales`),
+the rigid angle ψ and the rigid speed ψ̇ (the inertia-weighted means of the four angles and
+rates, :func:`cosim.studies.rigid_coordinate`). Shooting solves, for the unknowns (ξ(0), ψ̇(0)),
+
+    ξ(nT) − ξ(0) = 0   (14 equations: the orbit repeats in the free coordinates)
+    ψ(nT) − ψ(0) = 0   (zero mean drift of the free rotation)
+
+with ψ(0) pinned (the rigid angle of the initial guess). The rigid speed's own periodicity is
+not imposed: with balanced mean torques and ρ1 = ρ2 = 0 it holds identically (J ψ̈ = Td −
+(rb1/rb2) Tg, whose harmonic parts integrate to zero over T), and with eccentric gears the
+eccentric inertia terms give the free rotation a small mean torque that no periodic orbit
+cancels (a free rotor slowly changes speed); its residual ψ̇(nT) − ψ̇(0) is reported. So an
+orbit here is what the up/down sweep also computes: the motion with a drift-free rotor speed.
+
+**Multipliers**: the monodromy matrix (Jacobian of the n-period map) by forward or central
+finite differences, one FMU run per perturbed column (in parallel worker instances with
+``workers`` > 1). Its 16 eigenvalues hold the two of the free rotation (1 and 1, a Jordan
+pair, when ρ = 0): they are identified by their eigenvectors (largest share in ψ, ψ̇) and kept
+apart; stability is decided by the other 14 ("elastic") multipliers: stable when all lie
+strictly inside the unit circle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gearbox_fmu.parameters import Parameters
+
+from .analysis.gearbox import state_scales
+
+#: index of ψ and ψ̇ in the split coordinates z
+I_PSI, I_PSIDOT = 14, 15
+#: the shooting unknowns (ξ, ψ̇) and residual rows (ξ, ψ) within z
+UNKNOWNS = np.r_[0:14, I_PSIDOT]
+RESIDUALS = np.r_[0:14, I_PSI]
+
+
+class ShootingError(RuntimeError):
+    """Shooting did not converge (the message names the point and the reason)."""
+
+
+@dataclass
+class RigidSplit:
+    """z = L y and y = B z: 14 free coordinates ξ, ψ / (b/rb1), ψ̇ / (ωm b/rb1) (see module doc)."""
+
+    p: Parameters
+    L: np.ndarray = field(init=False)
+    B: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        import scipy.linalg
+
+        p = self.p
+        S = state_scales(p)
+        n = p.rb1 / p.rb2
+        J = np.array([p.Jd, p.J1 + p.m1 * p.rho1**2, p.J2 + p.m2 * p.rho2**2, p.Jg])
+        ang = [0, 3, 6, 7]
+        r = np.array([1.0, 1.0, n, n])
+        Rq = np.zeros(16)
+        Rv = np.zeros(16)
+        wq = np.zeros(16)
+        wv = np.zeros(16)
+        Rq[ang] = r
+        Rv[[i + 8 for i in ang]] = r
+        w = J * r / ((J * r) @ r)  # ψ = w · (θd, θ1, θ2, θg): exact for a rigid-body motion
+        wq[ang] = w
+        wv[[i + 8 for i in ang]] = w
+        E = scipy.linalg.null_space(np.vstack([wq * S, wv * S]))  # 16 × 14, orthonormal
+        a_s, v_s = S[0], S[8]  # b/rb1 and ωm b/rb1
+        P = np.eye(16) - np.outer(Rq, wq) - np.outer(Rv, wv)
+        self.L = np.vstack([E.T @ np.diag(1.0 / S) @ P, wq / a_s, wv / v_s])
+        self.B = np.column_stack([S[:, None] * E, Rq * a_s, Rv * v_s])
+
+    def z(self, y: np.ndarray) -> np.ndarray:
+        return self.L @ y
+
+    def y(self, z: np.ndarray) -> np.ndarray:
+        return self.B @ z
+
+
+@dataclass
+class Floquet:
+    """The multipliers of an orbit: all 16, and the 14 elastic ones (free rotation kept apart)."""
+
+    M: np.ndarray  # monodromy in the split coordinates z (16 × 16)
+    mu: np.ndarray  # all 16 eigenvalues
+    rigid: np.ndarray  # indices in mu of the free rotation's two
+    vectors: np.ndarray  # eigenvectors (columns, z coordinates)
+
+    @property
+    def elastic(self) -> np.ndarray:
+        keep = np.setdiff1d(np.arange(len(self.mu)), self.rigid)
+        return self.mu[keep]
+
+    @property
+    def radius(self) -> float:
+        """Largest modulus of the elastic multipliers (stable when < 1)."""
+        return float(np.max(np.abs(self.elastic)))
+
+    @property
+    def stable(self) -> bool:
+        return self.radius < 1.0
+
+
+def floquet(M: np.ndarray) -> Floquet:
+    """Eigen-decomposition of a monodromy in z coordinates; the two eigenvectors with the largest
+    share in (ψ, ψ̇) are the free rotation's."""
+    mu, V = np.linalg.eig(M)
+    share = np.linalg.norm(V[[I_PSI, I_PSIDOT]], axis=0) / np.linalg.norm(V, axis=0)
+    rigid = np.sort(np.argsort(-share)[:2])
+    order = np.argsort(-np.abs(mu))
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    return Floquet(M, mu[order], np.sort(inv[rigid]), V[:, order])
+
+
+def test_functions(mu: np.ndarray) -> dict[str, float]:
+    """Bifurcation test functions of the elastic multipliers (sign changes mark the points):
+    fold ∏(1 − μ) (a real multiplier through +1), period doubling ∏(1 + μ) (through −1),
+    Neimark-Sacker ∏ over complex pairs (|μ|² − 1) (a pair through the unit circle)."""
+    real = np.abs(mu.imag) <= 1e-9 * np.maximum(1.0, np.abs(mu))
+    lp = float(np.prod(1.0 - mu[real].real))
+    pd = float(np.prod(1.0 + mu[real].real))
+    cpx = mu[~real & (mu.imag > 0)]
+    ns = float(np.prod(np.abs(cpx) ** 2 - 1.0)) if cpx.size else 1.0
+    return {"LP": lp, "PD": pd, "NS": ns}
+
+
+@dataclass
+class Orbit:
+    """A converged orbit: parameters, start state (at t = 0, a multiple of T), summary, multipliers."""
+
+    p: Parameters
+    n: int  # period in T
+    y0: np.ndarray
+    z0: np.ndarray
+    residual: float  # |G| at convergence (scaled: backlash units)
+    psidot_residual: float  # ψ̇(nT) − ψ̇(0) [rad/s] (not imposed, see module doc)
+    iterations: int
+    delta_max: float
+    delta_min: float
+    x1_max: float = math.nan
+    x1_min: float = math.nan
+    floquet: Floquet | None = None
+    jacobian: np.ndarray | None = None  # dG/d(unknowns) (15 × 15) at the solution, if computed
+
+
+class PeriodMap:
+    """The n-period map in split coordinates, through an FMU period map (or any object with the
+    same ``run(p, y0, n)``), with finite-difference monodromy."""
+
+    def __init__(self, fmu, workers: int = 1, eps: float = 1e-6, central: bool = False) -> None:
+        self.fmu = fmu
+        self.eps = float(eps)
+        self.central = bool(central)
+        self.workers = None
+        if workers > 1:
+            from .orbit_workers import Pool
+
+            self.workers = Pool(fmu.path, fmu.h_max, workers)
+        self.evaluations = 0
+        self._split_key = None
+        self._split: RigidSplit | None = None
+
+    def split(self, p: Parameters) -> RigidSplit:
+        key = (p.rb1, p.rb2, p.Jd, p.J1, p.J2, p.Jg, p.m1, p.m2, p.rho1, p.rho2, p.b, p.z1, p.omega1)
+        if key != self._split_key:
+            self._split, self._split_key = RigidSplit(p), key
+        return self._split
+
+    def run(self, p: Parameters, y0: np.ndarray, n: int, **kw) -> dict:
+        self.evaluations += 1
+        return self.fmu.run(p, y0, n, **kw)
+
+    def run_many(self, p: Parameters, ys: list[np.ndarray], n: int) -> list[np.ndarray]:
+        """End states of several runs (in parallel when there are workers)."""
+        self.evaluations += len(ys)
+        if self.workers is not None:
+            return self.workers.run_many(p, ys, n)
+        return [self.fmu.run(p, y, n)["y"] for y in ys]
+
+    def monodromy(self, p: Parameters, z0: np.ndarray, n: int, zT: np.ndarray | None = None) -> np.ndarray:
+        """∂z(nT)/∂z(0) (16 × 16) by finite differences of step ``eps`` (scaled units)."""
+        sp = self.split(p)
+        h = self.eps
+        if self.central:
+            ys = [sp.y(z0 + s * h * e) for e in np.eye(16) for s in (1.0, -1.0)]
+            out = np.array([sp.z(y) for y in self.run_many(p, ys, n)])
+            return ((out[0::2] - out[1::2]) / (2 * h)).T
+        if zT is None:
+            zT = sp.z(self.run(p, sp.y(z0), n)["y"])
+        ys = [sp.y(z0 + h * e) for e in np.eye(16)]
+        out = np.array([sp.z(y) for y in self.run_many(p, ys, n)])
+        return ((out - zT) / h).T
+
+    def close(self) -> None:
+        if self.workers is not None:
+            self.workers.close()
+            self.workers = None
+
+
+def shooting_jacobian(Mz: np.ndarray) -> np.ndarray:
+    """dG/dX of G = (z(nT) − z(0))[RESIDUALS] with respect to X = z(0)[UNKNOWNS]."""
+    return (Mz - np.eye(16))[np.ix_(RESIDUALS, UNKNOWNS)]
+
+
+def residual(pm: PeriodMap, p: Parameters, z0: np.ndarray, n: int) -> tuple[np.ndarray, dict, np.ndarray]:
+    """G(z0) (15), the run's result and z(nT)."""
+    sp = pm.split(p)
+    r = pm.run(p, sp.y(z0), n)
+    zT = sp.z(r["y"])
+    return (zT - z0)[RESIDUALS], r, zT
+
+
+def shoot(pm: PeriodMap, p: Parameters, y_guess: np.ndarray, n: int = 1, *, tol: float = 1e-10,
+          max_iter: int = 12, where: str = "") -> Orbit:
+    """Newton on the n-period map from ``y_guess`` (16; its rigid angle is kept); the monodromy
+    is recomputed at every iteration (it is also the Jacobian) and at the solution.
+
+    Raises :class:`ShootingError` naming the point (``where``) and the reason.
+    """
+    sp = pm.split(p)
+    z = sp.z(np.asarray(y_guess, float))
+    label = where or f"omega1={p.omega1:.6g} rad/s"
+    g_norm = math.inf
+    for it in range(max_iter + 1):
+        G, r, zT = residual(pm, p, z, n)
+        g_norm = float(np.linalg.norm(G))
+        if not math.isfinite(g_norm):
+            raise ShootingError(f"{label}: the {n}T map returned non-finite states")
+        M = pm.monodromy(p, z, n, zT)
+        J = shooting_jacobian(M)
+        if g_norm <= tol:
+            return _orbit(pm, p, n, z, zT, r, g_norm, it, M, J)
+        try:
+            dx = np.linalg.solve(J, -G)
+        except np.linalg.LinAlgError:
+            raise ShootingError(f"{label}: singular shooting Jacobian (a multiplier at +1?)") from None
+        z = z.copy()
+        z[UNKNOWNS] += dx
+    raise ShootingError(f"{label}: Newton did not converge in {max_iter} iterations (|G| = {g_norm:.3g} "
+                        f"backlash units; start closer to the orbit, e.g. a longer transient)")
+
+
+def _orbit(pm, p, n, z, zT, r, g_norm, it, M, J) -> Orbit:
+    sp = pm.split(p)
+    return Orbit(p, n, sp.y(z), z.copy(), g_norm, float((zT - z)[I_PSIDOT] * sp.B[8, I_PSIDOT]), it,
+                 r["delta_max"], r["delta_min"], floquet=floquet(M), jacobian=J)
+
+
+def summarise(pm: PeriodMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
+    """Fill the orbit's x1 extremes (and δ extremes) from one sampled FMU run of nT."""
+    r = pm.run(orbit.p, orbit.y0, orbit.n, samples=samples_per_T, names=("x1",))
+    x1 = np.concatenate([[orbit.y0[1]], r["x1"]])
+    orbit.x1_max, orbit.x1_min = float(x1.max()), float(x1.min())
+    orbit.delta_max, orbit.delta_min = r["delta_max"], r["delta_min"]
+    return orbit
+
+
+def transient_guess(pm: PeriodMap, p: Parameters, t_transient: float, y0: np.ndarray | None = None) -> np.ndarray:
+    """A start for shooting: the state after ``t_transient`` (whole periods) from ``y0`` (default the
+    spec's equilibrium with the drift-free speed), one FMU run."""
+    from gearbox_fmu.model import initial_state
+
+    y = initial_state(p) if y0 is None else np.asarray(y0, float)
+    k = max(1, int(math.ceil(t_transient / p.T - 1e-9)))
+    return pm.run(p, y, k)["y"]
