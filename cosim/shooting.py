@@ -161,7 +161,7 @@ class PeriodMap:
     """The n-period map in split coordinates, through an FMU period map (or any object with the
     same ``run(p, y0, n)``), with finite-difference monodromy."""
 
-    def __init__(self, fmu, workers: int = 1, eps: float = 1e-6, central: bool = False) -> None:
+    def __init__(self, fmu, workers: int = 1, eps: float = 1e-7, central: bool = False) -> None:
         self.fmu = fmu
         self.eps = float(eps)
         self.central = bool(central)
