@@ -4,7 +4,8 @@
 and loaded by a harmonic, region-2 (K ω²) or slip-law generator, co-simulated by
 :class:`cosim.master.Master`; writes a netCDF file and a PNG figure (torques, speeds, δ with the
 ±b band, Fm). Speeds may be given in r/min (``--rpm``) or rad/s (``--omega``); everything inside
-is SI. ``reproduce`` and ``sweep`` are added when :mod:`cosim.reproduce` / :mod:`cosim.sweep` exist.
+is SI. ``reproduce``, ``sweep`` and ``orbits`` are added when :mod:`cosim.reproduce` / :mod:`cosim.sweep` /
+:mod:`cosim.orbits` exist.
 """
 
 from __future__ import annotations
@@ -229,7 +230,8 @@ def parser() -> tuple[argparse.ArgumentParser, dict]:
     sub = ap.add_subparsers(dest="command", required=True)
     add_run_parser(sub)
     extra = {}
-    for cmd, mod_name in (("reproduce", "cosim.reproduce"), ("sweep", "cosim.sweep")):
+    commands = (("reproduce", "cosim.reproduce"), ("sweep", "cosim.sweep"), ("orbits", "cosim.orbits"))
+    for cmd, mod_name in commands:
         mod = _optional(mod_name)
         if isinstance(mod, Exception):
             sub.add_parser(cmd, help=f"(unavailable: {mod_name} failed to import)")

@@ -12,7 +12,6 @@ of T, so a map evaluation always starts at t = 0.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +54,9 @@ class PeriodMapFMU:
         if not md.coSimulation or not md.coSimulation.canGetAndSetFMUstate:
             raise ValueError(f"{self.path}: needs a co-simulation FMU with canGetAndSetFMUstate")
         self.vars = {v.name: v for v in md.modelVariables}
-        missing = [n for n in ("init_mode", *("x0_" + s for s in STATE_NAMES), *_INPUTS) if n not in self.vars]
+        missing = [
+            n for n in ("init_mode", *("x0_" + s for s in STATE_NAMES), *_INPUTS) if n not in self.vars
+        ]
         if missing:
             raise ValueError(f"{self.path}: not the gearbox FMU (no {', '.join(missing)})")
         self.h_max = float(h_max)
@@ -69,8 +70,12 @@ class PeriodMapFMU:
         self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._dir = extract(str(self.path))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=self._dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
         self._initialised = False
         self._real = [n for n, v in self.vars.items() if v.causality == "parameter" and v.type == "Real"]
@@ -81,9 +86,9 @@ class PeriodMapFMU:
         self._vr_out = [self.vars[n].valueReference for n in (*STATE_NAMES, "delta_max", "delta_min")]
         self.runs = 0
 
-    def _values(self, p: Parameters, y0: np.ndarray) -> dict[str, float]:
+    def _values(self, p: Parameters, y0: np.ndarray, h_max: float | None) -> dict[str, float]:
         v: dict[str, float] = dict(p.as_dict())
-        v.update(h_max=self.h_max, init_mode=1, dpsi0=0.0)
+        v.update(h_max=self.h_max if h_max is None else h_max, init_mode=1, dpsi0=0.0)
         v.update({"x0_" + n: float(x) for n, x in zip(STATE_NAMES, y0, strict=True)})
         return v
 
@@ -96,32 +101,44 @@ class PeriodMapFMU:
             msg = "; ".join(m for m in self.messages[-3:] if m) or "(no message)"
             raise OrbitFMUError(f"{what} failed (status {exc.status}): {msg}") from None
 
-    def start(self, p: Parameters, y0: np.ndarray) -> None:
+    def start(self, p: Parameters, y0: np.ndarray, h_max: float | None = None) -> None:
         """Reset, set parameters and start state, initialise at t = 0, set the eq. (7) inputs."""
         f = self.fmu
         self.messages.clear()
         if self._initialised:
             self._call("fmi2Reset", f.reset)
         self._call("fmi2SetupExperiment", f.setupExperiment, None, 0.0)
-        v = self._values(p, np.asarray(y0, float))
+        v = self._values(p, np.asarray(y0, float), h_max)
         self._call("fmi2SetReal (parameters)", f.setReal, self._vr_real, [float(v[n]) for n in self._real])
         self._call("fmi2SetInteger (parameters)", f.setInteger, self._vr_int, [int(v[n]) for n in self._int])
         self._call("fmi2EnterInitializationMode", f.enterInitializationMode)
         self._call("fmi2ExitInitializationMode", f.exitInitializationMode)
         self._initialised = True
-        self._call("fmi2SetReal (inputs)", f.setReal, self._vr_in,
-                   [p.Tdm, p.Tdr, p.omega1, p.phid, p.Tgm, p.Tgr, p.omega2, p.phig])
+        self._call(
+            "fmi2SetReal (inputs)",
+            f.setReal,
+            self._vr_in,
+            [p.Tdm, p.Tdr, p.omega1, p.phid, p.Tgm, p.Tgr, p.omega2, p.phig],
+        )
 
-    def run(self, p: Parameters, y0: np.ndarray, n: int = 1, samples: int = 0,
-            names: tuple[str, ...] = ("x1", "delta")) -> dict[str, np.ndarray | float]:
+    def run(
+        self,
+        p: Parameters,
+        y0: np.ndarray,
+        n: int = 1,
+        samples: int = 0,
+        names: tuple[str, ...] = ("x1", "delta"),
+        h_max: float | None = None,
+    ) -> dict[str, np.ndarray | float]:
         """State after ``n`` periods from ``y0`` (16) at t = 0; δ max/min over the run [m].
+        ``h_max``: the FMU's internal step bound for this run (default the instance's).
 
         Returns {"y": state (16), "delta_max", "delta_min"} and, with ``samples``, "t" and the
         ``names`` outputs at ``samples`` instants per period (end of each step).
         """
         if not (isinstance(n, int | np.integer) and n >= 1):
             raise ValueError(f"n={n!r} periods must be a positive integer")
-        self.start(p, y0)
+        self.start(p, y0, h_max)
         f = self.fmu
         T = p.T
         out: dict[str, np.ndarray | float] = {}
@@ -170,8 +187,3 @@ class PeriodMapFMU:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def parameters_of(base: Parameters, values: Mapping[str, float]) -> Parameters:
-    """``base`` with ``values`` replaced (validated: a ValueError names the parameter)."""
-    return base.replace(**{k: float(v) for k, v in values.items()})

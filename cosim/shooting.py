@@ -56,6 +56,7 @@ class RigidSplit:
     """z = L y and y = B z: 14 free coordinates ξ, ψ / (b/rb1), ψ̇ / (ωm b/rb1) (see module doc)."""
 
     p: Parameters
+    scales: np.ndarray | None = None  # default state_scales(p); a branch keeps its first point's
     L: np.ndarray = field(init=False)
     B: np.ndarray = field(init=False)
 
@@ -63,7 +64,7 @@ class RigidSplit:
         import scipy.linalg
 
         p = self.p
-        S = state_scales(p)
+        S = state_scales(p) if self.scales is None else np.asarray(self.scales, float)
         n = p.rb1 / p.rb2
         J = np.array([p.Jd, p.J1 + p.m1 * p.rho1**2, p.J2 + p.m2 * p.rho2**2, p.Jg])
         ang = [0, 3, 6, 7]
@@ -128,14 +129,15 @@ def floquet(M: np.ndarray) -> Floquet:
 
 def test_functions(mu: np.ndarray) -> dict[str, float]:
     """Bifurcation test functions of the elastic multipliers (sign changes mark the points):
-    fold ∏(1 − μ) (a real multiplier through +1), period doubling ∏(1 + μ) (through −1),
-    Neimark-Sacker ∏ over complex pairs (|μ|² − 1) (a pair through the unit circle)."""
+    period doubling ∏(1 + μ) over the real ones (one through −1); Neimark-Sacker
+    ∏(|μ|² − 1) over the complex pairs (a pair through the unit circle), with "NSn" the number
+    of complex pairs (a sign change of "NS" counts only where that number stays: real pairs
+    that meet and turn complex are no crossing)."""
     real = np.abs(mu.imag) <= 1e-9 * np.maximum(1.0, np.abs(mu))
-    lp = float(np.prod(1.0 - mu[real].real))
     pd = float(np.prod(1.0 + mu[real].real))
     cpx = mu[~real & (mu.imag > 0)]
     ns = float(np.prod(np.abs(cpx) ** 2 - 1.0)) if cpx.size else 1.0
-    return {"LP": lp, "PD": pd, "NS": ns}
+    return {"PD": pd, "NS": ns, "NSn": float(cpx.size)}
 
 
 @dataclass
@@ -171,25 +173,40 @@ class PeriodMap:
 
             self.workers = Pool(fmu.path, fmu.h_max, workers)
         self.evaluations = 0
+        self.scales: np.ndarray | None = None  # fixed state scales (a branch sets its own)
+        #: internal steps per mesh period (None: the FMU's h_max decides). The integrator's grid
+        #: divides the mesh period (gearbox_fmu.integrate.grid_step), so with a fixed h_max the
+        #: number of steps jumps as ω1 changes and the discrete map with it (by the RK4 error);
+        #: a continuation in ω1 keeps this number fixed instead, so the map is smooth in ω1
+        self.steps_per_mesh: int | None = None
         self._split_key = None
         self._split: RigidSplit | None = None
 
     def split(self, p: Parameters) -> RigidSplit:
-        key = (p.rb1, p.rb2, p.Jd, p.J1, p.J2, p.Jg, p.m1, p.m2, p.rho1, p.rho2, p.b, p.z1, p.omega1)
+        """The split for ``p``: it depends on the rigid mode's shape (inertias, radii) and on the
+        scales (fixed along a branch, so that z means the same at every parameter value)."""
+        S = state_scales(p) if self.scales is None else self.scales
+        key = (p.rb1, p.rb2, p.Jd, p.J1, p.J2, p.Jg, p.m1, p.m2, p.rho1, p.rho2, tuple(S))
         if key != self._split_key:
-            self._split, self._split_key = RigidSplit(p), key
+            self._split, self._split_key = RigidSplit(p, S), key
         return self._split
+
+    def h_max(self, p: Parameters) -> float | None:
+        """The FMU's h_max for ``p`` that gives :attr:`steps_per_mesh` steps per mesh period."""
+        if self.steps_per_mesh is None:
+            return None
+        return p.Tm / self.steps_per_mesh * (1.0 + 1e-7)
 
     def run(self, p: Parameters, y0: np.ndarray, n: int, **kw) -> dict:
         self.evaluations += 1
-        return self.fmu.run(p, y0, n, **kw)
+        return self.fmu.run(p, y0, n, h_max=self.h_max(p), **kw)
 
     def run_many(self, p: Parameters, ys: list[np.ndarray], n: int) -> list[np.ndarray]:
         """End states of several runs (in parallel when there are workers)."""
         self.evaluations += len(ys)
         if self.workers is not None:
-            return self.workers.run_many(p, ys, n)
-        return [self.fmu.run(p, y, n)["y"] for y in ys]
+            return self.workers.run_many(p, ys, n, self.h_max(p))
+        return [self.fmu.run(p, y, n, h_max=self.h_max(p))["y"] for y in ys]
 
     def monodromy(self, p: Parameters, z0: np.ndarray, n: int, zT: np.ndarray | None = None) -> np.ndarray:
         """∂z(nT)/∂z(0) (16 × 16) by finite differences of step ``eps`` (scaled units)."""
@@ -224,8 +241,16 @@ def residual(pm: PeriodMap, p: Parameters, z0: np.ndarray, n: int) -> tuple[np.n
     return (zT - z0)[RESIDUALS], r, zT
 
 
-def shoot(pm: PeriodMap, p: Parameters, y_guess: np.ndarray, n: int = 1, *, tol: float = 1e-10,
-          max_iter: int = 12, where: str = "") -> Orbit:
+def shoot(
+    pm: PeriodMap,
+    p: Parameters,
+    y_guess: np.ndarray,
+    n: int = 1,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 12,
+    where: str = "",
+) -> Orbit:
     """Newton on the n-period map from ``y_guess`` (16; its rigid angle is kept); the monodromy
     is recomputed at every iteration (it is also the Jacobian) and at the solution.
 
@@ -235,9 +260,9 @@ def shoot(pm: PeriodMap, p: Parameters, y_guess: np.ndarray, n: int = 1, *, tol:
     z = sp.z(np.asarray(y_guess, float))
     label = where or f"omega1={p.omega1:.6g} rad/s"
     g_norm = math.inf
+    G, r, zT = residual(pm, p, z, n)
+    g_norm = float(np.linalg.norm(G))
     for it in range(max_iter + 1):
-        G, r, zT = residual(pm, p, z, n)
-        g_norm = float(np.linalg.norm(G))
         if not math.isfinite(g_norm):
             raise ShootingError(f"{label}: the {n}T map returned non-finite states")
         M = pm.monodromy(p, z, n, zT)
@@ -248,16 +273,36 @@ def shoot(pm: PeriodMap, p: Parameters, y_guess: np.ndarray, n: int = 1, *, tol:
             dx = np.linalg.solve(J, -G)
         except np.linalg.LinAlgError:
             raise ShootingError(f"{label}: singular shooting Jacobian (a multiplier at +1?)") from None
-        z = z.copy()
-        z[UNKNOWNS] += dx
-    raise ShootingError(f"{label}: Newton did not converge in {max_iter} iterations (|G| = {g_norm:.3g} "
-                        f"backlash units; start closer to the orbit, e.g. a longer transient)")
+        for _ in range(6):  # damped Newton: halve the step while the residual grows
+            z_new = z.copy()
+            z_new[UNKNOWNS] += dx
+            G_new, r_new, zT_new = residual(pm, p, z_new, n)
+            g_new = float(np.linalg.norm(G_new))
+            if g_new < g_norm or g_new <= tol:
+                break
+            dx = 0.5 * dx
+        z, G, r, zT, g_norm = z_new, G_new, r_new, zT_new, g_new
+    raise ShootingError(
+        f"{label}: Newton did not converge in {max_iter} iterations (|G| = {g_norm:.3g} "
+        f"backlash units; start closer to the orbit, e.g. a longer transient)"
+    )
 
 
 def _orbit(pm, p, n, z, zT, r, g_norm, it, M, J) -> Orbit:
     sp = pm.split(p)
-    return Orbit(p, n, sp.y(z), z.copy(), g_norm, float((zT - z)[I_PSIDOT] * sp.B[8, I_PSIDOT]), it,
-                 r["delta_max"], r["delta_min"], floquet=floquet(M), jacobian=J)
+    return Orbit(
+        p,
+        n,
+        sp.y(z),
+        z.copy(),
+        g_norm,
+        float((zT - z)[I_PSIDOT] * sp.B[8, I_PSIDOT]),
+        it,
+        r["delta_max"],
+        r["delta_min"],
+        floquet=floquet(M),
+        jacobian=J,
+    )
 
 
 def summarise(pm: PeriodMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
@@ -269,7 +314,9 @@ def summarise(pm: PeriodMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
     return orbit
 
 
-def transient_guess(pm: PeriodMap, p: Parameters, t_transient: float, y0: np.ndarray | None = None) -> np.ndarray:
+def transient_guess(
+    pm: PeriodMap, p: Parameters, t_transient: float, y0: np.ndarray | None = None
+) -> np.ndarray:
     """A start for shooting: the state after ``t_transient`` (whole periods) from ``y0`` (default the
     spec's equilibrium with the drift-free speed), one FMU run."""
     from gearbox_fmu.model import initial_state

@@ -107,11 +107,18 @@ def tangent(t, y, p, tq, region, Phi, out, dfm):
         v = Phi[:, k]
         ds1, dc1 = c1 * v[3], -s1 * v[3]
         ds2, dc2 = c2 * v[6], -s2 * v[6]
-        dD = (p[RB1] * v[3] - p[RB2] * v[6] + (v[1] - v[4] + r1 * dc1 - r2 * dc2) * sa
-              + (v[2] - v[5] - r1 * ds1 - r2 * ds2) * ca)
-        dDD = (p[RB1] * v[11] - p[RB2] * v[14]
-               + (v[9] - v[12] - r1 * (ds1 * dph1 + s1 * v[11]) + r2 * (ds2 * dph2 + s2 * v[14])) * sa
-               + (v[10] - v[13] - r1 * (dc1 * dph1 + c1 * v[11]) - r2 * (dc2 * dph2 + c2 * v[14])) * ca)
+        dD = (
+            p[RB1] * v[3]
+            - p[RB2] * v[6]
+            + (v[1] - v[4] + r1 * dc1 - r2 * dc2) * sa
+            + (v[2] - v[5] - r1 * ds1 - r2 * ds2) * ca
+        )
+        dDD = (
+            p[RB1] * v[11]
+            - p[RB2] * v[14]
+            + (v[9] - v[12] - r1 * (ds1 * dph1 + s1 * v[11]) + r2 * (ds2 * dph2 + s2 * v[14])) * sa
+            + (v[10] - v[13] - r1 * (dc1 * dph1 + c1 * v[11]) - r2 * (dc2 * dph2 + c2 * v[14])) * ca
+        )
         dFm = p[CM] * dDD + p[KM] * fp * dD + dfm[k]
         dtw1 = p[KT1] * (v[0] - v[3]) + p[CT1] * (v[8] - v[11])
         dtw2 = p[KT2] * (v[6] - v[7]) + p[CT2] * (v[14] - v[15])
@@ -191,7 +198,9 @@ def _rk4(t, y, Phi, s, p, tq, yo, Po, w, region):
 @njit(cache=True, error_model="numpy")
 def _delta(t, y, p, tq):
     Td, Tg, e, de = _forcing(t, p, tq)
-    d, dd, _, _, _, _ = _mesh_core(t, y.reshape(1, NSTATE), 0, p, math.sin(p[ALPHA]), math.cos(p[ALPHA]), e, de)
+    d, dd, _, _, _, _ = _mesh_core(
+        t, y.reshape(1, NSTATE), 0, p, math.sin(p[ALPHA]), math.cos(p[ALPHA]), e, de
+    )
     return d, dd
 
 
@@ -304,8 +313,12 @@ def _step(t, y, Phi, h, p, tq, yo, Po, w):
 
 @njit(cache=True)
 def _integrate(y, Phi, h, n_steps, p, tq):
-    w = (np.empty((4, NSTATE)), np.empty((4, NSTATE, Phi.shape[1])), np.empty(NSTATE),
-         np.empty((NSTATE, Phi.shape[1])))
+    w = (
+        np.empty((4, NSTATE)),
+        np.empty((4, NSTATE, Phi.shape[1])),
+        np.empty(NSTATE),
+        np.empty((NSTATE, Phi.shape[1])),
+    )
     yo = np.empty(NSTATE)
     Po = np.empty_like(Phi)
     nc = 0
@@ -339,8 +352,9 @@ class Variational:
     delta_min: float
 
 
-def monodromy(p: Parameters, y0: np.ndarray, n: int = 1, h_max: float = H_MAX,
-              tq: np.ndarray | None = None) -> Variational:
+def monodromy(
+    p: Parameters, y0: np.ndarray, n: int = 1, h_max: float = H_MAX, tq: np.ndarray | None = None
+) -> Variational:
     """State and monodromy after n periods T from ``y0`` at t = 0 (eq. 7 torques unless ``tq``)."""
     h = grid_step(p.Tm, h_max)
     n_steps = int(round(n * p.T / h))
@@ -351,7 +365,9 @@ def monodromy(p: Parameters, y0: np.ndarray, n: int = 1, h_max: float = H_MAX,
     law = harmonic_torques(p) if tq is None else np.asarray(tq, float)
     nc, worst, dmax, dmin, ok = _integrate(y, Phi, h, n_steps, pack(p), law)
     if not ok:
-        raise FloatingPointError(f"the integration diverged within {n} period(s) at omega1={p.omega1:.6g} rad/s")
+        raise FloatingPointError(
+            f"the integration diverged within {n} period(s) at omega1={p.omega1:.6g} rad/s"
+        )
     return Variational(y, Phi, int(nc), float(worst), float(dmax), float(dmin))
 
 

@@ -1,0 +1,558 @@
+"""Pseudo-arclength continuation of periodic orbits through the FMU, with special points.
+
+Unknowns U = (X, λ/σ): the shooting unknowns X (:mod:`cosim.shooting`: free coordinates and
+rigid speed, in backlash units) and the parameter λ (any :class:`~gearbox_fmu.parameters.Parameters`
+field) over its scale σ. A step of arclength h from a point U_k with unit tangent t_k predicts
+U_k + h t_k and corrects with Newton on {G(U) = 0, t_k · (U − U_k) = h}, the Jacobian taken
+from U_k and updated by Broyden's rule at every iteration; the converged point gets its own
+monodromy by finite differences (its multipliers and the next Jacobian) and ∂G/∂λ by one more
+run. Step control: the step grows after quick convergence (≤ 2 iterations), shrinks after a
+slow one, and is halved and retried after a failed correction; folds are passed because the
+arclength, not λ, parametrises the branch.
+
+Special points between two points are detected by sign changes and located by regula falsi on
+the step from the earlier point (a corrected point per trial):
+
+- fold (LP): the tangent's λ component dλ/ds (a real multiplier through +1);
+- period doubling (PD): ∏(1 + μ) over the real elastic multipliers (one through −1);
+- Neimark-Sacker (NS): ∏(|μ|² − 1) over the complex pairs (a pair through the unit circle);
+- grazing (GR): δmax − b, δmin − b, δmax + b, δmin + b over the orbit (the contact set changes).
+
+Branch switching (:func:`switch_at_pd`): at a PD point of an nT branch the critical
+eigenvector v (μ = −1) is tangent to the 2nT branch; the 2nT problem (on which the nT orbit is
+a branch point) is corrected from U* + h (v, 0) with the condition (v, 0) · (U − U*) = h.
+
+Failures (an orbit that does not converge, a parameter out of its bound, a diverging FMU run)
+end the branch with a message naming the parameter value and the reason; the points computed
+so far are kept.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from gearbox_fmu.parameters import Parameters, info
+
+from .analysis.gearbox import state_scales
+from .orbit_branch import Branch, Event
+from .orbit_fmu import OrbitFMUError
+from .shooting import (
+    RESIDUALS,
+    UNKNOWNS,
+    Orbit,
+    PeriodMap,
+    ShootingError,
+    floquet,
+    shoot,
+    shooting_jacobian,
+    summarise,
+    test_functions,
+    transient_guess,
+)
+
+
+@dataclass
+class Settings:
+    """Step control and tolerances of a continuation (arclength in backlash units)."""
+
+    h0: float = 0.5
+    h_min: float = 1e-3
+    h_max: float = 6.0
+    tol: float = 1e-9  # |G| at convergence (backlash units)
+    max_iter: int = 8
+    max_points: int = 400
+    lam_scale: float | None = None  # σ (SI); default 1 % of the range
+    events: tuple[str, ...] = ("LP", "PD", "NS", "GR")
+    stall_points: int = 60  # stop a branch that goes this many points without a new largest λ
+    locate_iter: int = 8
+    samples_per_T: int = 320  # sampled run for the x1 extremes of each point (0: none)
+
+
+@dataclass
+class _Pt:
+    U: np.ndarray  # (X, λ/σ)
+    z: np.ndarray  # full z (16)
+    J: np.ndarray  # [G_X, G_λ] (15 × 16)
+    t: np.ndarray  # unit tangent
+    orbit: Orbit
+    tests: dict
+
+
+class Continuation:
+    """Follows one branch of nT orbits in parameter ``param`` over [lo, hi] (SI)."""
+
+    def __init__(
+        self,
+        pm: PeriodMap,
+        base: Parameters,
+        param: str,
+        lo: float,
+        hi: float,
+        n: int = 1,
+        settings: Settings | None = None,
+        progress: bool = False,
+    ) -> None:
+        info(param)  # KeyError for an unknown name
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"the range [{lo!r}, {hi!r}] of {param} must be finite with lo < hi")
+        self.pm, self.base, self.param, self.lo, self.hi, self.n = (
+            pm,
+            base,
+            param,
+            float(lo),
+            float(hi),
+            int(n),
+        )
+        self.st = settings or Settings()
+        self.sigma = self.st.lam_scale or 0.01 * (hi - lo)
+        self.unit = info(param)["unit"]
+        self.progress = progress
+        pm.scales = state_scales(base)
+
+    # ------------------------------------------------------------- helpers
+    def params(self, lam: float) -> Parameters:
+        try:
+            return self.base.replace(**{self.param: float(lam)})
+        except ValueError as exc:
+            raise ShootingError(f"{self.param}={lam:.6g} {self.unit}: {exc}") from None
+
+    def _lam(self, U: np.ndarray) -> float:
+        return float(U[-1] * self.sigma)
+
+    def _z(self, U: np.ndarray, psi: float) -> np.ndarray:
+        z = np.empty(16)
+        z[UNKNOWNS] = U[:-1]
+        z[14] = psi
+        return z
+
+    def _G(self, U: np.ndarray, psi: float) -> tuple[np.ndarray, dict, np.ndarray]:
+        p = self.params(self._lam(U))
+        z = self._z(U, psi)
+        sp = self.pm.split(p)
+        r = self.pm.run(p, sp.y(z), self.n)
+        zT = sp.z(r["y"])
+        return (zT - z)[RESIDUALS], r, zT
+
+    def _jac(self, U: np.ndarray, psi: float, zT: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """[G_X, G_λ] (15 × 16) at U (monodromy by finite differences, one more run for λ) and M."""
+        p = self.params(self._lam(U))
+        z = self._z(U, psi)
+        M = self.pm.monodromy(p, z, self.n, zT)
+        dl = 1e-6
+        G1, _, _ = self._G(U + dl * np.eye(len(U))[-1], psi)
+        return np.column_stack([shooting_jacobian(M), (G1 - (zT - z)[RESIDUALS]) / dl]), M
+
+    def _point(self, U: np.ndarray, psi: float, r: dict, zT: np.ndarray, t_prev: np.ndarray | None) -> _Pt:
+        """Monodromy, ∂G/∂λ, tangent and summary at a converged U."""
+        lam = self._lam(U)
+        p = self.params(lam)
+        z = self._z(U, psi)
+        J, M = self._jac(U, psi, zT)
+        G0 = (zT - z)[RESIDUALS]
+        t = _tangent(J, t_prev)
+        sp = self.pm.split(p)
+        orbit = Orbit(
+            p,
+            self.n,
+            sp.y(z),
+            z,
+            float(np.linalg.norm(G0)),
+            float((zT - z)[15] * sp.B[8, 15]),
+            0,
+            r["delta_max"],
+            r["delta_min"],
+            floquet=floquet(M),
+            jacobian=J[:, :-1],
+        )
+        tests = dict(test_functions(orbit.floquet.elastic))
+        tests["LP"] = float(t[-1])
+        b = p.b
+        tests.update(
+            {
+                "GR:max=+b": orbit.delta_max - b,
+                "GR:min=+b": orbit.delta_min - b,
+                "GR:max=-b": orbit.delta_max + b,
+                "GR:min=-b": orbit.delta_min + b,
+            }
+        )
+        return _Pt(U.copy(), z, J, t, orbit, tests)
+
+    def _correct(self, P: _Pt, h: float, direction: np.ndarray | None = None, fix_lam: float | None = None):
+        """Corrector from P along ``direction`` (default its tangent) at arclength h, or at λ = fix_lam.
+
+        Returns (U, run, zT, iterations); raises ShootingError."""
+        d = P.t if direction is None else direction
+        if fix_lam is not None:
+            U = P.U + d * ((fix_lam / self.sigma - P.U[-1]) / d[-1] if d[-1] else 0.0)
+            U[-1] = fix_lam / self.sigma
+            row = np.eye(len(U))[-1]
+            rhs = lambda U_: U_[-1] - fix_lam / self.sigma  # noqa: E731
+        else:
+            U = P.U + h * d
+            row = d
+            rhs = lambda U_: d @ (U_ - P.U) - h  # noqa: E731
+        psi = P.z[14]
+        A = np.vstack([P.J, row])
+        G, r, zT = self._G(U, psi)
+        H = np.append(G, rhs(U))
+        for it in range(1, self.st.max_iter + 1):
+            if not np.all(np.isfinite(H)):
+                break
+            try:
+                dU = np.linalg.solve(A, -H)
+            except np.linalg.LinAlgError:
+                raise ShootingError(
+                    f"{self.param}={self._lam(U):.6g} {self.unit}: singular corrector"
+                ) from None
+            U = U + dU
+            G2, r, zT = self._G(U, psi)
+            H2 = np.append(G2, rhs(U))
+            if np.linalg.norm(G2) <= self.st.tol and np.linalg.norm(dU) <= 1e-6 * max(1.0, np.linalg.norm(U)):
+                return U, r, zT, it
+            if it == 3:  # slow: the Jacobian moved (multipliers turn fast with λ at long periods)
+                A[:-1] = self._jac(U, psi, zT)[0]
+            else:
+                y = H2 - H
+                A[:-1] += np.outer(y[:-1] - A[:-1] @ dU, dU) / (dU @ dU)  # Broyden (G rows)
+            H = H2
+        raise ShootingError(
+            f"{self.param}={self._lam(U):.6g} {self.unit}: the corrector did not converge in "
+            f"{self.st.max_iter} iterations (|G| = {np.linalg.norm(H[:-1]):.3g} backlash units)"
+        )
+
+    def _summarise(self, P: _Pt) -> None:
+        if self.st.samples_per_T:
+            summarise(self.pm, P.orbit, self.st.samples_per_T)
+
+    def _append(self, br: Branch, P: _Pt) -> None:
+        o = P.orbit
+        f = o.floquet
+        br.lam.append(self._lam(P.U))
+        br.y0.append(o.y0.copy())
+        br.delta_max.append(o.delta_max)
+        br.delta_min.append(o.delta_min)
+        br.x1_max.append(o.x1_max if self.st.samples_per_T else max(o.y0[1], math.nan))
+        br.x1_min.append(o.x1_min if self.st.samples_per_T else math.nan)
+        br.mu.append(f.elastic)
+        br.mu_rigid.append(f.mu[f.rigid])
+        br.psidot_residual.append(o.psidot_residual)
+
+    # ------------------------------------------------------------- main loop
+    def start(self, orbit: Orbit, direction: float = 1.0) -> _Pt:
+        """The first point from a converged orbit (:func:`cosim.shooting.shoot`); tangent towards
+        increasing λ when ``direction`` > 0."""
+        U = np.append(orbit.z0[UNKNOWNS], getattr(orbit.p, self.param) / self.sigma)
+        sp = self.pm.split(orbit.p)
+        r = self.pm.run(orbit.p, orbit.y0, self.n)
+        t0 = np.zeros(len(U))
+        t0[-1] = math.copysign(1.0, direction)
+        return self._point(U, orbit.z0[14], r, sp.z(r["y"]), t0)
+
+    def run(self, first: _Pt, br: Branch | None = None) -> Branch:
+        """Continue from ``first`` until λ leaves [lo, hi], max_points, or a failure."""
+        st = self.st
+        br = br or Branch(self.param, self.unit, self.n)
+        br.attrs.update(
+            base={k: float(v) for k, v in self.base.as_dict().items()},
+            lo=self.lo,
+            hi=self.hi,
+            sigma=self.sigma,
+        )
+        t_start = time.perf_counter()
+        ev0 = self.pm.evaluations
+        self._summarise(first)
+        self._append(br, first)
+        P = first
+        h = st.h0
+        best, since = self._lam(first.U), 0
+        bar = None
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(
+                total=round(self.hi - self.lo, 6),
+                desc=f"{self.n}T branch in {self.param}",
+                unit=self.unit,
+                bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} {unit} [{elapsed}]",
+            )
+        try:
+            while len(br) < st.max_points:
+                lam_k = self._lam(P.U)
+                try:
+                    P = self._regrid(P)
+                    lam_pred = self._lam(P.U + h * P.t)
+                    fix = None
+                    if lam_pred > self.hi or lam_pred < self.lo:
+                        fix = self.hi if lam_pred > self.hi else self.lo
+                        if abs(fix - lam_k) <= 1e-12 * max(1.0, abs(fix)):
+                            br.messages.append(
+                                f"reached the end of the range at {self.param}={fix:.6g} {self.unit}"
+                            )
+                            break
+                    U, r, zT, it = self._correct(P, h, fix_lam=fix)
+                    Q = self._point(U, P.z[14], r, zT, P.t)
+                except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
+                    h *= 0.5
+                    if h < st.h_min:
+                        br.messages.append(
+                            f"stopped after {self.param}={lam_k:.6g} {self.unit}: step failed "
+                            f"down to h={h * 2:.3g} ({exc})"
+                        )
+                        break
+                    continue
+                self._events(br, P, Q, h)
+                self._summarise(Q)
+                self._append(br, Q)
+                if bar is not None:
+                    bar.n = round(min(max(self._lam(Q.U), self.lo), self.hi) - self.lo, 6)
+                    bar.refresh()
+                P = Q
+                lam_q = self._lam(Q.U)
+                best, since = (lam_q, 0) if lam_q > best else (best, since + 1)
+                if since >= st.stall_points:
+                    br.messages.append(
+                        f"stalled: {since} points without passing {self.param}={best:.6g} "
+                        f"{self.unit} (a tangle of folds), last at {lam_q:.6g}"
+                    )
+                    break
+                if fix is not None:
+                    br.events.append(
+                        Event(
+                            "END",
+                            fix,
+                            len(br) - 1,
+                            Q.orbit.y0,
+                            Q.orbit.floquet.elastic,
+                            Q.orbit.delta_max,
+                            Q.orbit.delta_min,
+                        )
+                    )
+                    br.messages.append(f"reached the end of the range at {self.param}={fix:.6g} {self.unit}")
+                    break
+                h = min(st.h_max, h * (1.6 if it <= 2 else (1.0 if it <= 4 else 0.6)))
+            else:
+                br.messages.append(f"stopped at max_points={st.max_points}")
+        finally:
+            if bar is not None:
+                bar.close()
+            br.attrs["wall_s"] = br.attrs.get("wall_s", 0.0) + time.perf_counter() - t_start
+            br.attrs["evaluations"] = br.attrs.get("evaluations", 0) + self.pm.evaluations - ev0
+        self._last = P
+        return br
+
+    def grid_for(self, lam: float) -> int:
+        """Steps per mesh period for λ: h = Tm/N at most the FMU's h_max / 1.1."""
+        return int(math.ceil(1.1 * self.params(lam).Tm / self.pm.fmu.h_max))
+
+    def _regrid(self, P: _Pt) -> _Pt:
+        """Keep the internal steps per mesh period fixed (a smooth map in ω1) while h stays within
+        [h_max / 1.3, 1.05 h_max]; outside, a new step count and P corrected again at its λ (the
+        orbit moves by the integrator's error)."""
+        lam = self._lam(P.U)
+        h = self.params(lam).Tm / self.pm.steps_per_mesh
+        if self.pm.fmu.h_max / 1.3 <= h <= 1.05 * self.pm.fmu.h_max:
+            return P
+        self.pm.steps_per_mesh = self.grid_for(lam)
+        U, r, zT, _ = self._correct(P, 0.0, fix_lam=lam)
+        return self._point(U, P.z[14], r, zT, P.t)
+
+    # ------------------------------------------------------------- special points
+    def _events(self, br: Branch, P: _Pt, Q: _Pt, h: float) -> None:
+        found = []
+        for key, a in P.tests.items():
+            kind = key.split(":")[0]
+            b = Q.tests[key]
+            if kind == "NS" and P.tests["NSn"] != Q.tests["NSn"]:
+                continue
+            if kind in self.st.events and a * b < 0 and math.isfinite(a * b):
+                found.append((key, kind))
+        for key, kind in found:
+            try:
+                E = self._locate(P, Q, h, key)
+            except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
+                br.messages.append(
+                    f"{kind} between {self.param}={self._lam(P.U):.6g} and "
+                    f"{self._lam(Q.U):.6g} {self.unit} not located: {exc}"
+                )
+                E = Q
+            note = key.split(":")[1] if ":" in key else ""
+            o = E.orbit
+            br.events.append(
+                Event(
+                    kind,
+                    self._lam(E.U),
+                    len(br) - 1,
+                    o.y0.copy(),
+                    o.floquet.elastic.copy(),
+                    o.delta_max,
+                    o.delta_min,
+                    note,
+                )
+            )
+            self._pd_points = getattr(self, "_pd_points", [])
+            if kind == "PD":
+                self._pd_points.append(E)
+
+    def _locate(self, P: _Pt, Q: _Pt, h: float, key: str) -> _Pt:
+        """Regula falsi (Illinois) on the step from P for the sign change of test ``key``."""
+        a, fa = h, Q.tests[key]  # the retained end
+        b, fb = 0.0, P.tests[key]  # the latest iterate
+        best = Q
+        for _ in range(self.st.locate_iter):
+            s = (a * fb - b * fa) / (fb - fa)
+            if not (min(a, b) < s < max(a, b)):
+                s = 0.5 * (a + b)
+            U, r, zT, _ = self._correct(P, s)
+            best = self._point(U, P.z[14], r, zT, P.t)
+            fs = best.tests[key]
+            if fs == 0.0 or abs(a - b) <= 1e-6 * h:
+                break
+            if fs * fb < 0:
+                a, fa = b, fb
+            else:
+                fa *= 0.5
+            b, fb = s, fs
+            if abs(a - b) <= 1e-6 * h:
+                break
+        return best
+
+    @property
+    def pd_points(self) -> list[_Pt]:
+        return list(getattr(self, "_pd_points", []))
+
+
+def _tangent(J: np.ndarray, t_prev: np.ndarray | None) -> np.ndarray:
+    """Unit null vector of J (15 × 16), oriented along t_prev."""
+    m = J.shape[1]
+    ref = t_prev if t_prev is not None else np.eye(m)[-1]
+    try:
+        t = np.linalg.solve(np.vstack([J, ref]), np.eye(m)[-1])
+    except np.linalg.LinAlgError:
+        t = np.linalg.svd(J)[2][-1]
+    t /= np.linalg.norm(t)
+    return t if t @ ref >= 0 else -t
+
+
+def switch_at_pd(cont: Continuation, E: _Pt, h: float = 0.3) -> tuple[Continuation, _Pt]:
+    """The first point of the 2nT branch at the period doubling ``E`` of ``cont``'s branch, and the
+    continuation that follows it (same parameter range and settings)."""
+    f = E.orbit.floquet
+    el = np.setdiff1d(np.arange(16), f.rigid)
+    k = el[np.argmin(np.abs(f.mu[el] + 1.0))]
+    v = np.real(f.vectors[:, k])
+    d = np.append(v[UNKNOWNS], 0.0)
+    d /= np.linalg.norm(d)
+    c2 = Continuation(cont.pm, cont.base, cont.param, cont.lo, cont.hi, 2 * cont.n, cont.st, cont.progress)
+    c2.sigma = cont.sigma
+    lam = cont._lam(E.U)
+    p = cont.params(lam)
+    sp = cont.pm.split(p)
+    r = cont.pm.run(p, sp.y(E.z), c2.n)
+    base = c2._point(E.U, E.z[14], r, sp.z(r["y"]), d)
+    base.t = d
+    last = None
+    for hs in (h, -h, 2 * h, -2 * h, 0.5 * h, -0.5 * h):
+        try:
+            U, r, zT, _ = c2._correct(base, hs, direction=d)
+        except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
+            last = exc
+            continue
+        if np.linalg.norm(U[:-1] - E.U[:-1]) > 0.2 * abs(hs):  # off the nT orbit: the new branch
+            away = (U - E.U) / np.linalg.norm(U - E.U)
+            Q = c2._point(U, E.z[14], r, zT, away)
+            return c2, Q
+    raise ShootingError(
+        f"branch switching at the period doubling {cont.param}={lam:.6g} {cont.unit} failed: "
+        f"{last or 'the corrector returned to the nT orbit'}"
+    )
+
+
+def follow(
+    pm: PeriodMap,
+    base: Parameters,
+    param: str,
+    lo: float,
+    hi: float,
+    *,
+    n: int = 1,
+    seeds: list[tuple[float, np.ndarray | None]] | None = None,
+    t_transient: float = 2.0,
+    gap: float | None = None,
+    settings: Settings | None = None,
+    progress: bool = False,
+    switch_pd: bool = False,
+) -> list[Branch]:
+    """The nT orbits over [lo, hi], continued upwards in λ from seeds.
+
+    A seed (λ, y) is shot from y (e.g. a brute-force sweep's end state there; None: the state after
+    ``t_transient`` from the equilibrium) and continued until the branch leaves the range, fails or
+    stalls (a tangle of folds that makes no progress in λ); then the next seed beyond the largest λ
+    reached starts a new piece. Without ``seeds``: λ = lo, then a transient start every ``gap``
+    (default 2 % of the range) beyond each piece. With ``switch_pd`` the 2nT branch is followed
+    from each period doubling met. Failures are kept as messages of the next piece (or of an
+    empty branch when none follows); the pieces computed so far are returned.
+    """
+    cont = Continuation(pm, base, param, lo, hi, n, settings, progress)
+    gap = 0.02 * (hi - lo) if gap is None else float(gap)
+    given = sorted(seeds, key=lambda s: s[0]) if seeds else None
+    reached = -math.inf
+    lam_next = lo
+    out: list[Branch] = []
+    log: list[str] = []
+    while True:
+        if given is not None:
+            nxt = [s for s in given if s[0] > reached + 1e-9 * max(1.0, abs(reached))]
+            if not nxt:
+                break
+            lam0, y = nxt[0]
+        else:
+            lam0, y = lam_next, None
+            if lam0 > hi:
+                break
+        lam_next = lam0 + gap
+        try:
+            p0 = cont.params(lam0)
+            pm.steps_per_mesh = cont.grid_for(lam0)
+            y = transient_guess(pm, p0, t_transient) if y is None else y
+            orbit = shoot(pm, p0, y, n, tol=cont.st.tol, where=f"{param}={lam0:.6g} {cont.unit}")
+        except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
+            log.append(f"no start orbit: {exc}")
+            reached = max(reached, lam0)
+            continue
+        b = cont.run(cont.start(orbit, 1.0), Branch(param, cont.unit, n))
+        b.messages = log + b.messages
+        log = []
+        out.append(b)
+        reached = max(reached, max(b.lam))
+        lam_next = max(lam_next, reached + gap)
+        if switch_pd:
+            for E in cont.pd_points:
+                try:
+                    c2, Q = switch_at_pd(cont, E)
+                except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
+                    b.messages.append(str(exc))
+                    continue
+                b2 = Branch(param, cont.unit, c2.n)
+                b2.events.append(
+                    Event(
+                        "BP",
+                        c2._lam(Q.U),
+                        0,
+                        Q.orbit.y0,
+                        Q.orbit.floquet.elastic,
+                        Q.orbit.delta_max,
+                        Q.orbit.delta_min,
+                        f"from the {n}T branch",
+                    )
+                )
+                out.append(c2.run(Q, b2))
+        cont._pd_points = []
+        if reached >= hi:
+            break
+    if log:
+        out.append(Branch(param, cont.unit, n, messages=log))
+    return out
