@@ -353,9 +353,10 @@ class Continuation:
         [h_max / 1.3, 1.05 h_max]; outside, a new step count and P corrected again at its λ (the
         orbit moves by the integrator's error)."""
         lam = self._lam(P.U)
-        h = self.params(lam).Tm / self.pm.steps_per_mesh
-        if self.pm.fmu.h_max / 1.3 <= h <= 1.05 * self.pm.fmu.h_max:
-            return P
+        if self.pm.steps_per_mesh is not None:
+            h = self.params(lam).Tm / self.pm.steps_per_mesh
+            if self.pm.fmu.h_max / 1.3 <= h <= 1.05 * self.pm.fmu.h_max:
+                return P
         self.pm.steps_per_mesh = self.grid_for(lam)
         U, r, zT, _ = self._correct(P, 0.0, fix_lam=lam)
         return self._point(U, P.z[14], r, zT, P.t)
@@ -499,7 +500,7 @@ def follow(
     cont = Continuation(pm, base, param, lo, hi, n, settings, progress)
     gap = 0.02 * (hi - lo) if gap is None else float(gap)
     given = sorted(seeds, key=lambda s: s[0]) if seeds else None
-    reached = -math.inf
+    reached = lo - 1.0 - abs(lo)  # below every seed
     lam_next = lo
     out: list[Branch] = []
     log: list[str] = []

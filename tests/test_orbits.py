@@ -1,0 +1,165 @@
+"""Periodic orbits through the real gearbox FMU (fmpy): shooting, multipliers, continuation.
+
+Validation against independent references: the linearised system's exp(A T), a long
+brute-force run, the variational equations of the library, the brute-force sweep.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from gearbox_fmu.model import initial_state, linear_matrices
+from gearbox_fmu.parameters import Parameters
+from gearbox_fmu.variational import jacobian, monodromy
+
+from cosim.continuation import Continuation, Settings, follow
+from cosim.orbit_branch import load, save
+from cosim.orbit_fmu import PeriodMapFMU
+from cosim.shooting import PeriodMap, ShootingError, floquet, shoot, transient_guess
+
+
+@pytest.fixture(scope="module")
+def fmu(fmu_path):
+    f = PeriodMapFMU(fmu_path)
+    yield f
+    f.close()
+
+
+@pytest.fixture
+def pm(fmu):
+    """A fresh period map (no step count or scales left by another test) over the module's instance."""
+    return PeriodMap(fmu)
+
+
+def _match(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance between two multiplier sets matched greedily (nearest first)."""
+    a, b = list(a), list(b)
+    worst = 0.0
+    for x in sorted(a, key=lambda m: -abs(m)):
+        j = int(np.argmin([abs(x - y) for y in b]))
+        worst = max(worst, abs(x - b.pop(j)))
+    return worst
+
+
+def test_linear_limit_multipliers_equal_exp_AT(pm):
+    """Contact kept (δ > b throughout), ρ = 0: the multipliers are eig(exp(A T)) of the linearised
+    system (spec "Linearised modes"), the free rotation's pair apart, to 1e-6."""
+    p = Parameters(omega1=300.0, rho1=0.0, rho2=0.0, er=2e-6, Tdr=0.0, Tgr=0.0)
+    fine = PeriodMap(PeriodMapFMU(pm.fmu.path, h_max=2.5e-6))  # RK4 error of exp(A T) below 1e-7
+    try:
+        o = shoot(fine, p, initial_state(p), 1, tol=1e-9)
+    finally:
+        fine.close()
+        fine.fmu.close()
+    assert o.delta_min > p.b  # the linear limit holds on the orbit
+    M, C, K = linear_matrices(p, in_contact=True)
+    Mi = np.linalg.inv(M)
+    A = np.block([[np.zeros((8, 8)), np.eye(8)], [-Mi @ K, -Mi @ C]])
+    mu = np.linalg.eigvals(scipy.linalg.expm(A * p.T))
+    mu_el = mu[np.argsort(np.abs(mu - 1.0))[2:]]  # drop the free rotation's double 1
+    assert _match(o.floquet.elastic, mu_el) < 1e-6
+    # the free rotation: a Jordan pair at 1, so its computed pair splits by ~ the square root of the
+    # monodromy's error
+    assert np.allclose(o.floquet.mu[o.floquet.rigid], 1.0, atol=1e-3)
+
+
+def test_shot_orbit_equals_brute_force_steady_state(pm):
+    """ρ = 0 (no drift of the free rotation: brute force converges), ω1 = 150 rad/s with impacts on
+    both flanks: the shot orbit equals a 500-period run's end state to 1e-8 (scaled, relative)."""
+    p = Parameters(omega1=150.0, rho1=0.0, rho2=0.0)
+    o = shoot(pm, p, transient_guess(pm, p, 0.5), 1, tol=1e-12)
+    assert o.delta_max > p.b and o.delta_min < -p.b  # impacts on both flanks
+    assert o.floquet.stable
+    brute = pm.run(p, initial_state(p), 500)["y"]
+    S = pm.split(p)
+    dz = S.z(o.y0) - S.z(brute)
+    assert np.linalg.norm(dz) / np.linalg.norm(S.z(brute)) < 1e-8
+    assert abs(o.psidot_residual) < 1e-9
+
+
+def test_fd_and_variational_monodromy_agree_with_crossings(pm):
+    """Table 1 at ω1 = 300 rad/s (impacts: δ crosses ±b 40 times a period): the FMU's
+    finite-difference monodromy equals the library's variational one to 1e-5; the saltation
+    matrices are the identity (f is continuous at ±b)."""
+    p = Parameters(omega1=300.0)
+    o = shoot(pm, p, transient_guess(pm, p, 1.0), 1, tol=1e-10)
+    v = monodromy(p, o.y0, 1)
+    assert v.crossings >= 20
+    assert v.saltation_deviation < 1e-5
+    S = pm.split(p)
+    Mv = S.L @ v.Phi @ S.B
+    Mfd = o.floquet.M
+    assert np.linalg.norm(Mfd - Mv) / np.linalg.norm(Mv) < 1e-5
+    assert _match(floquet(Mfd).elastic, floquet(Mv).elastic) < 1e-5
+    # the two paths locate the crossings to different tolerances: the same trajectory to ~1e-8
+    assert np.allclose(v.y, pm.run(p, o.y0, 1)["y"], rtol=1e-6, atol=1e-12)
+
+
+def test_variational_jacobian_is_the_derivative_of_the_equations():
+    """A = ∂F/∂y against central differences of the model's right-hand side (both sides of ±b)."""
+    from gearbox_fmu.model import derivative
+
+    p = Parameters(omega1=300.0)
+    for shift in (0.0, -7e-5):  # in contact; inside the backlash
+        y = initial_state(p)
+        y[[1, 3, 9, 11]] += [1e-6, 0.1 + shift / p.rb1, 0.01, 0.3]
+        A = jacobian(p, 0.0123, y)
+        S = np.r_[[1e-4, 1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-4], [1e-2, 1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-2, 1e-2]]
+        Afd = np.column_stack([(derivative(p, 0.0123, y + e) - derivative(p, 0.0123, y - e)) / (2 * e[j])
+                               for j, e in enumerate(np.diag(S * 1e-3))])
+        assert np.max(np.abs(A - Afd) / (np.abs(Afd).max(axis=0) + 1e-30)) < 1e-5
+
+
+def test_continuation_saves_loads_plots(pm, tmp_path):
+    """A short 1T branch: converged points, multipliers, netCDF round trip, figure and report."""
+    from cosim.orbits import plot, report_section
+
+    st = Settings(lam_scale=1.0, h0=1.0, h_max=3.0, samples_per_T=64)
+    brs = follow(pm, Parameters(), "omega1", 150.0, 156.0, settings=st, t_transient=0.5)
+    b = brs[0]
+    assert len(b) >= 3 and abs(b.lam[-1] - 156.0) < 1e-9 and b.lam[0] == 150.0
+    assert b.stable.all()
+    assert all(x1max >= x1min for x1max, x1min in zip(b.x1_max, b.x1_min, strict=True))
+    path = save(brs, tmp_path / "o.nc")
+    back = load(path)[0]
+    assert np.array_equal(back.lam, b.lam) and np.allclose(np.array(back.mu), np.array(b.mu))
+    assert [e.kind for e in back.events] == [e.kind for e in b.events]
+    assert back.messages == b.messages
+    fig = plot(brs)
+    assert fig.axes[1].get_xlabel() == "omega1 [rad/s]"
+    html = report_section(brs)
+    assert html.startswith("<section id='orbits'>") and "data:image/png;base64," in html
+
+
+def test_bad_input_keeps_branch_and_names_point(pm):
+    """A parameter leaving its bound mid-branch ends it with a message naming the value; the
+    points before stay; a start that does not converge names the point."""
+    p = Parameters(omega1=300.0, rho1=0.3e-6)
+    o = shoot(pm, p, transient_guess(pm, p, 0.5), 1, tol=1e-9)
+    cont = Continuation(pm, Parameters(omega1=300.0), "rho1", -2e-6, 1e-6,
+                        settings=Settings(lam_scale=1e-7, h0=1.0, samples_per_T=0))
+    b = cont.run(cont.start(o, -1.0))
+    assert len(b) >= 2 and min(b.lam) >= 0.0
+    assert "rho1=" in b.messages[-1] and "must be >= 0" in b.messages[-1]
+    with pytest.raises(ShootingError, match=r"omega1=300 rad/s: Newton did not converge"):
+        shoot(pm, p, initial_state(p) * 0.0, 1, max_iter=1)
+    brs = follow(pm, Parameters(), "b", -1e-6, -0.5e-6)  # refused everywhere: every start fails
+    assert len(brs) == 1 and len(brs[0]) == 0
+    assert "b=-1e-06 m" in brs[0].messages[0] and "must be >= 0" in brs[0].messages[0]
+
+
+@pytest.mark.slow
+def test_fig7_stability_agrees_with_brute_force_and_fold_pair(fmu_path):
+    """Fig. 7 range: ≥ 95 % of the sweep's 1T points have a stable 1T orbit there (δ max within
+    5 % of b); near 200 rad/s, where the up and down sweeps disagree, the branch folds twice."""
+    from cosim.orbits import agreement, compute, fig7_sweep
+
+    ds = fig7_sweep(True, progress=False, fmu=fmu_path)
+    brs = compute("omega1", 50.0, 900.0, sweep=ds, fmu=fmu_path, progress=False, switch_pd=False)
+    ag = agreement(brs, ds)
+    assert ag["fraction"] >= 0.95, ag
+    assert any(190 <= v <= 210 for v in ag["up_down_differ"])
+    folds = [e.lam for b in brs for e in b.events if e.kind == "LP" and 150 <= e.lam <= 250]
+    assert len(folds) >= 2 and min(folds) < 200 < max(folds) + 10
