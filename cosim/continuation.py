@@ -6,7 +6,7 @@ field) over its scale σ. A step of arclength h from a point U_k with unit tange
 U_k + h t_k and corrects with Newton on {G(U) = 0, t_k · (U − U_k) = h}, the Jacobian taken
 from U_k and updated by Broyden's rule at every iteration; the converged point gets its own
 monodromy by finite differences (its multipliers and the next Jacobian) and ∂G/∂λ by one more
-run. Step control: the step grows after quick convergence (≤ 2 iterations), shrinks after a
+run. Step control: the step grows after quick convergence (≤ 3 iterations), shrinks after a
 slow one, and is halved and retried after a failed correction; folds are passed because the
 arclength, not λ, parametrises the branch.
 
@@ -64,10 +64,11 @@ class Settings:
     h_max: float = 6.0
     tol: float = 1e-9  # |G| at convergence (backlash units)
     max_iter: int = 8
-    max_points: int = 400
+    max_points: int = 1000
     lam_scale: float | None = None  # σ (SI); default 1 % of the range
     events: tuple[str, ...] = ("LP", "PD", "NS", "GR")
-    stall_points: int = 60  # stop a branch that goes this many points without a new largest λ
+    stall_points: int = 150  # stop a branch that goes this many points without a new largest λ
+    stall_folds: int = 6  # ... or passes this many folds without one (a tangle of folds)
     locate_iter: int = 8
     samples_per_T: int = 320  # sampled run for the x1 extremes of each point (0: none)
 
@@ -208,6 +209,9 @@ class Continuation:
                 raise ShootingError(
                     f"{self.param}={self._lam(U):.6g} {self.unit}: singular corrector"
                 ) from None
+            if np.linalg.norm(dU) > 10.0 * max(abs(h), 1.0):
+                raise ShootingError(f"{self.param}={self._lam(U):.6g} {self.unit}: the corrector diverges "
+                                    f"(a Newton step of {np.linalg.norm(dU):.3g} scaled units)")
             U = U + dU
             G2, r, zT = self._G(U, psi)
             H2 = np.append(G2, rhs(U))
@@ -268,7 +272,7 @@ class Continuation:
         self._append(br, first)
         P = first
         h = st.h0
-        best, since = self._lam(first.U), 0
+        best, since, folds = self._lam(first.U), 0, 0
         bar = None
         if self.progress:
             from tqdm.auto import tqdm
@@ -310,12 +314,13 @@ class Continuation:
                 if bar is not None:
                     bar.n = round(min(max(self._lam(Q.U), self.lo), self.hi) - self.lo, 6)
                     bar.refresh()
+                folds += int(P.tests["LP"] * Q.tests["LP"] < 0)
                 P = Q
                 lam_q = self._lam(Q.U)
-                best, since = (lam_q, 0) if lam_q > best else (best, since + 1)
-                if since >= st.stall_points:
+                best, since, folds = (lam_q, 0, 0) if lam_q > best else (best, since + 1, folds)
+                if since >= st.stall_points or folds >= st.stall_folds:
                     br.messages.append(
-                        f"stalled: {since} points without passing {self.param}={best:.6g} "
+                        f"stalled: {since} points and {folds} folds without passing {self.param}={best:.6g} "
                         f"{self.unit} (a tangle of folds), last at {lam_q:.6g}"
                     )
                     break
@@ -333,7 +338,7 @@ class Continuation:
                     )
                     br.messages.append(f"reached the end of the range at {self.param}={fix:.6g} {self.unit}")
                     break
-                h = min(st.h_max, h * (1.6 if it <= 2 else (1.0 if it <= 4 else 0.6)))
+                h = min(st.h_max, h * (1.6 if it <= 3 else (1.0 if it <= 5 else 0.6)))
             else:
                 br.messages.append(f"stopped at max_points={st.max_points}")
         finally:

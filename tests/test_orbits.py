@@ -10,14 +10,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from gearbox_fmu.model import initial_state, linear_matrices
-from gearbox_fmu.parameters import Parameters
-from gearbox_fmu.variational import jacobian, monodromy
-
 from cosim.continuation import Continuation, Settings, follow
 from cosim.orbit_branch import load, save
 from cosim.orbit_fmu import PeriodMapFMU
 from cosim.shooting import PeriodMap, ShootingError, floquet, shoot, transient_guess
+from gearbox_fmu.model import initial_state, linear_matrices
+from gearbox_fmu.parameters import Parameters
+from gearbox_fmu.variational import jacobian, monodromy
 
 
 @pytest.fixture(scope="module")
@@ -106,7 +105,8 @@ def test_variational_jacobian_is_the_derivative_of_the_equations():
         y = initial_state(p)
         y[[1, 3, 9, 11]] += [1e-6, 0.1 + shift / p.rb1, 0.01, 0.3]
         A = jacobian(p, 0.0123, y)
-        S = np.r_[[1e-4, 1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-4], [1e-2, 1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-2, 1e-2]]
+        S = np.r_[[1e-4, 1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-4],
+                  [1e-2, 1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-2, 1e-2]]
         Afd = np.column_stack([(derivative(p, 0.0123, y + e) - derivative(p, 0.0123, y - e)) / (2 * e[j])
                                for j, e in enumerate(np.diag(S * 1e-3))])
         assert np.max(np.abs(A - Afd) / (np.abs(Afd).max(axis=0) + 1e-30)) < 1e-5
