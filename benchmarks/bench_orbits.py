@@ -54,9 +54,11 @@ def main() -> None:
     for _ in range(reps):
         v = monodromy(p, orbit.y0, 1)
     t_var = (time.perf_counter() - t0) / reps
-    print(f"one orbit's multipliers (omega1 = 300 rad/s, {v.crossings} crossings of +-b a period): "
-          f"FMU finite differences {t_fd:.3f} s (goal <= 1 s), library variational {t_var:.3f} s, "
-          f"ratio {t_fd / t_var:.2f}")
+    print(
+        f"one orbit's multipliers (omega1 = 300 rad/s, {v.crossings} crossings of +-b a period): "
+        f"FMU finite differences {t_fd:.3f} s (goal <= 1 s), library variational {t_var:.3f} s, "
+        f"ratio {t_fd / t_var:.2f}"
+    )
     pm.close()
     fm.close()
 
@@ -67,18 +69,24 @@ def main() -> None:
         t0 = time.perf_counter()
         sweep = fig7_sweep(True, workers=2, fmu=FMU, progress=False, lo=a.lo, hi=a.hi)
         t_sweep = time.perf_counter() - t0
-        print(f"brute-force up/down sweep, {sweep.sizes['value']} values x 2 branches: {t_sweep:.1f} s "
-              f"({len(seeds_from_sweep(sweep))} 1T points seed the continuation)")
+        print(
+            f"brute-force up/down sweep, {sweep.sizes['value']} values x 2 branches: {t_sweep:.1f} s "
+            f"({len(seeds_from_sweep(sweep))} 1T points seed the continuation)"
+        )
     t0 = time.perf_counter()
-    branches = compute("omega1", a.lo, a.hi, sweep=sweep, fmu=FMU, switch_pd=False, workers=a.workers,
-                       progress=False)
+    branches = compute(
+        "omega1", a.lo, a.hi, sweep=sweep, fmu=FMU, switch_pd=False, workers=a.workers, progress=False
+    )
     t_br = time.perf_counter() - t0
     pts = sum(len(b) for b in branches)
     ev = sum(b.attrs.get("evaluations", 0) for b in branches)
     cover = sum(max(b.lam) - min(b.lam) for b in branches if len(b))
-    print(f"1T orbits over omega1 in [{a.lo:g}, {a.hi:g}] rad/s through the FMU: {t_br:.1f} s (goal <= 60 s), "
-          f"{len(branches)} piece(s), {pts} points, {ev} FMU runs ({1e3 * t_br / max(ev, 1):.2f} ms/run), "
-          f"{cover:.0f} rad/s covered" + (f"; ratio to the sweep {t_br / t_sweep:.2f}" if sweep is not None else ""))
+    print(
+        f"1T orbits over omega1 in [{a.lo:g}, {a.hi:g}] rad/s through the FMU: {t_br:.1f} s (goal <= 60 s), "
+        f"{len(branches)} piece(s), {pts} points, {ev} FMU runs ({1e3 * t_br / max(ev, 1):.2f} ms/run), "
+        f"{cover:.0f} rad/s covered"
+        + (f"; ratio to the sweep {t_br / t_sweep:.2f}" if sweep is not None else "")
+    )
     for b in branches:
         print("  " + b.summary())
     _ = np

@@ -18,9 +18,7 @@ the step from the earlier point (a corrected point per trial):
 - Neimark-Sacker (NS): ∏(|μ|² − 1) over the complex pairs (a pair through the unit circle);
 - grazing (GR): δmax − b, δmin − b, δmax + b, δmin + b over the orbit (the contact set changes).
 
-Branch switching (:func:`switch_at_pd`): at a PD point of an nT branch the critical
-eigenvector v (μ = −1) is tangent to the 2nT branch; the 2nT problem (on which the nT orbit is
-a branch point) is corrected from U* + h (v, 0) with the condition (v, 0) · (U − U*) = h.
+Branch switching at period doublings and the seeding of pieces: :mod:`cosim.orbit_driver`.
 
 Failures (an orbit that does not converge, a parameter out of its bound, a diverging FMU run)
 end the branch with a message naming the parameter value and the reason; the points computed
@@ -47,11 +45,9 @@ from .shooting import (
     PeriodMap,
     ShootingError,
     floquet,
-    shoot,
     shooting_jacobian,
     summarise,
     test_functions,
-    transient_guess,
 )
 
 
@@ -74,7 +70,9 @@ class Settings:
 
 
 @dataclass
-class _Pt:
+class Point:
+    """A converged point of a branch: unknowns, split state, Jacobian, tangent, orbit, test values."""
+
     U: np.ndarray  # (X, λ/σ)
     z: np.ndarray  # full z (16)
     J: np.ndarray  # [G_X, G_λ] (15 × 16)
@@ -147,7 +145,7 @@ class Continuation:
         G1, _, _ = self._G(U + dl * np.eye(len(U))[-1], psi)
         return np.column_stack([shooting_jacobian(M), (G1 - (zT - z)[RESIDUALS]) / dl]), M
 
-    def _point(self, U: np.ndarray, psi: float, r: dict, zT: np.ndarray, t_prev: np.ndarray | None) -> _Pt:
+    def _point(self, U: np.ndarray, psi: float, r: dict, zT: np.ndarray, t_prev: np.ndarray | None) -> Point:
         """Monodromy, ∂G/∂λ, tangent and summary at a converged U."""
         lam = self._lam(U)
         p = self.params(lam)
@@ -180,9 +178,9 @@ class Continuation:
                 "GR:min=-b": orbit.delta_min + b,
             }
         )
-        return _Pt(U.copy(), z, J, t, orbit, tests)
+        return Point(U.copy(), z, J, t, orbit, tests)
 
-    def _correct(self, P: _Pt, h: float, direction: np.ndarray | None = None, fix_lam: float | None = None):
+    def _correct(self, P: Point, h: float, direction: np.ndarray | None = None, fix_lam: float | None = None):
         """Corrector from P along ``direction`` (default its tangent) at arclength h, or at λ = fix_lam.
 
         Returns (U, run, zT, iterations); raises ShootingError."""
@@ -228,11 +226,11 @@ class Continuation:
             f"{self.st.max_iter} iterations (|G| = {np.linalg.norm(H[:-1]):.3g} backlash units)"
         )
 
-    def _summarise(self, P: _Pt) -> None:
+    def _summarise(self, P: Point) -> None:
         if self.st.samples_per_T:
             summarise(self.pm, P.orbit, self.st.samples_per_T)
 
-    def _append(self, br: Branch, P: _Pt) -> None:
+    def _append(self, br: Branch, P: Point) -> None:
         o = P.orbit
         f = o.floquet
         br.lam.append(self._lam(P.U))
@@ -246,7 +244,7 @@ class Continuation:
         br.psidot_residual.append(o.psidot_residual)
 
     # ------------------------------------------------------------- main loop
-    def start(self, orbit: Orbit, direction: float = 1.0) -> _Pt:
+    def start(self, orbit: Orbit, direction: float = 1.0) -> Point:
         """The first point from a converged orbit (:func:`cosim.shooting.shoot`); tangent towards
         increasing λ when ``direction`` > 0."""
         U = np.append(orbit.z0[UNKNOWNS], getattr(orbit.p, self.param) / self.sigma)
@@ -256,7 +254,7 @@ class Continuation:
         t0[-1] = math.copysign(1.0, direction)
         return self._point(U, orbit.z0[14], r, sp.z(r["y"]), t0)
 
-    def run(self, first: _Pt, br: Branch | None = None) -> Branch:
+    def run(self, first: Point, br: Branch | None = None) -> Branch:
         """Continue from ``first`` until λ leaves [lo, hi], max_points, or a failure."""
         st = self.st
         br = br or Branch(self.param, self.unit, self.n)
@@ -353,7 +351,7 @@ class Continuation:
         """Steps per mesh period for λ: h = Tm/N at most the FMU's h_max / 1.1."""
         return int(math.ceil(1.1 * self.params(lam).Tm / self.pm.fmu.h_max))
 
-    def _regrid(self, P: _Pt) -> _Pt:
+    def _regrid(self, P: Point) -> Point:
         """Keep the internal steps per mesh period fixed (a smooth map in ω1) while h stays within
         [h_max / 1.3, 1.05 h_max]; outside, a new step count and P corrected again at its λ (the
         orbit moves by the integrator's error)."""
@@ -367,7 +365,7 @@ class Continuation:
         return self._point(U, P.z[14], r, zT, P.t)
 
     # ------------------------------------------------------------- special points
-    def _events(self, br: Branch, P: _Pt, Q: _Pt, h: float) -> None:
+    def _events(self, br: Branch, P: Point, Q: Point, h: float) -> None:
         found = []
         for key, a in P.tests.items():
             kind = key.split(":")[0]
@@ -403,7 +401,7 @@ class Continuation:
             if kind == "PD":
                 self._pd_points.append(E)
 
-    def _locate(self, P: _Pt, Q: _Pt, h: float, key: str) -> _Pt:
+    def _locate(self, P: Point, Q: Point, h: float, key: str) -> Point:
         """Regula falsi (Illinois) on the step from P for the sign change of test ``key``."""
         a, fa = h, Q.tests[key]  # the retained end
         b, fb = 0.0, P.tests[key]  # the latest iterate
@@ -427,7 +425,7 @@ class Continuation:
         return best
 
     @property
-    def pd_points(self) -> list[_Pt]:
+    def pd_points(self) -> list[Point]:
         return list(getattr(self, "_pd_points", []))
 
 
@@ -441,124 +439,3 @@ def _tangent(J: np.ndarray, t_prev: np.ndarray | None) -> np.ndarray:
         t = np.linalg.svd(J)[2][-1]
     t /= np.linalg.norm(t)
     return t if t @ ref >= 0 else -t
-
-
-def switch_at_pd(cont: Continuation, E: _Pt, h: float = 0.3) -> tuple[Continuation, _Pt]:
-    """The first point of the 2nT branch at the period doubling ``E`` of ``cont``'s branch, and the
-    continuation that follows it (same parameter range and settings)."""
-    f = E.orbit.floquet
-    el = np.setdiff1d(np.arange(16), f.rigid)
-    k = el[np.argmin(np.abs(f.mu[el] + 1.0))]
-    v = np.real(f.vectors[:, k])
-    d = np.append(v[UNKNOWNS], 0.0)
-    d /= np.linalg.norm(d)
-    c2 = Continuation(cont.pm, cont.base, cont.param, cont.lo, cont.hi, 2 * cont.n, cont.st, cont.progress)
-    c2.sigma = cont.sigma
-    lam = cont._lam(E.U)
-    p = cont.params(lam)
-    sp = cont.pm.split(p)
-    r = cont.pm.run(p, sp.y(E.z), c2.n)
-    base = c2._point(E.U, E.z[14], r, sp.z(r["y"]), d)
-    base.t = d
-    last = None
-    for hs in (h, -h, 2 * h, -2 * h, 0.5 * h, -0.5 * h):
-        try:
-            U, r, zT, _ = c2._correct(base, hs, direction=d)
-        except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
-            last = exc
-            continue
-        if np.linalg.norm(U[:-1] - E.U[:-1]) > 0.2 * abs(hs):  # off the nT orbit: the new branch
-            away = (U - E.U) / np.linalg.norm(U - E.U)
-            Q = c2._point(U, E.z[14], r, zT, away)
-            return c2, Q
-    raise ShootingError(
-        f"branch switching at the period doubling {cont.param}={lam:.6g} {cont.unit} failed: "
-        f"{last or 'the corrector returned to the nT orbit'}"
-    )
-
-
-def follow(
-    pm: PeriodMap,
-    base: Parameters,
-    param: str,
-    lo: float,
-    hi: float,
-    *,
-    n: int = 1,
-    seeds: list[tuple[float, np.ndarray | None]] | None = None,
-    t_transient: float = 2.0,
-    gap: float | None = None,
-    settings: Settings | None = None,
-    progress: bool = False,
-    switch_pd: bool = False,
-) -> list[Branch]:
-    """The nT orbits over [lo, hi], continued upwards in λ from seeds.
-
-    A seed (λ, y) is shot from y (e.g. a brute-force sweep's end state there; None: the state after
-    ``t_transient`` from the equilibrium) and continued until the branch leaves the range, fails or
-    stalls (a tangle of folds that makes no progress in λ); then the next seed beyond the largest λ
-    reached starts a new piece. Without ``seeds``: λ = lo, then a transient start every ``gap``
-    (default 2 % of the range) beyond each piece. With ``switch_pd`` the 2nT branch is followed
-    from each period doubling met. Failures are kept as messages of the next piece (or of an
-    empty branch when none follows); the pieces computed so far are returned.
-    """
-    cont = Continuation(pm, base, param, lo, hi, n, settings, progress)
-    gap = 0.02 * (hi - lo) if gap is None else float(gap)
-    given = sorted(seeds, key=lambda s: s[0]) if seeds else None
-    reached = lo - 1.0 - abs(lo)  # below every seed
-    lam_next = lo
-    out: list[Branch] = []
-    log: list[str] = []
-    while True:
-        if given is not None:
-            nxt = [s for s in given if s[0] > reached + 1e-9 * max(1.0, abs(reached))]
-            if not nxt:
-                break
-            lam0, y = nxt[0]
-        else:
-            lam0, y = lam_next, None
-            if lam0 > hi:
-                break
-        lam_next = lam0 + gap
-        try:
-            p0 = cont.params(lam0)
-            pm.steps_per_mesh = cont.grid_for(lam0)
-            y = transient_guess(pm, p0, t_transient) if y is None else y
-            orbit = shoot(pm, p0, y, n, tol=cont.st.tol, where=f"{param}={lam0:.6g} {cont.unit}")
-        except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
-            log.append(f"no start orbit: {exc}")
-            reached = max(reached, lam0)
-            continue
-        b = cont.run(cont.start(orbit, 1.0), Branch(param, cont.unit, n))
-        b.messages = log + b.messages
-        log = []
-        out.append(b)
-        reached = max(reached, max(b.lam))
-        lam_next = max(lam_next, reached + gap)
-        if switch_pd:
-            for E in cont.pd_points:
-                try:
-                    c2, Q = switch_at_pd(cont, E)
-                except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
-                    b.messages.append(str(exc))
-                    continue
-                b2 = Branch(param, cont.unit, c2.n)
-                b2.events.append(
-                    Event(
-                        "BP",
-                        c2._lam(Q.U),
-                        0,
-                        Q.orbit.y0,
-                        Q.orbit.floquet.elastic,
-                        Q.orbit.delta_max,
-                        Q.orbit.delta_min,
-                        f"from the {n}T branch",
-                    )
-                )
-                out.append(c2.run(Q, b2))
-        cont._pd_points = []
-        if reached >= hi:
-            break
-    if log:
-        out.append(Branch(param, cont.unit, n, messages=log))
-    return out

@@ -87,7 +87,7 @@ def compute(
     """The nT orbits of the gearbox FMU over ``param`` ∈ [lo, hi] (SI), seeded by the nT points of
     a brute-force ``sweep`` when given (else transients), with the 2nT branches from the period
     doublings when ``switch_pd``."""
-    from .continuation import follow
+    from .orbit_driver import follow
     from .orbit_fmu import PeriodMapFMU
     from .shooting import PeriodMap
 

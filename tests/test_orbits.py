@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim.continuation import Continuation, Settings, follow
+from cosim.continuation import Continuation, Settings
 from cosim.orbit_branch import load, save
+from cosim.orbit_driver import follow
 from cosim.orbit_fmu import PeriodMapFMU
 from cosim.shooting import PeriodMap, ShootingError, floquet, shoot, transient_guess
 from gearbox_fmu.model import initial_state, linear_matrices
@@ -105,10 +106,15 @@ def test_variational_jacobian_is_the_derivative_of_the_equations():
         y = initial_state(p)
         y[[1, 3, 9, 11]] += [1e-6, 0.1 + shift / p.rb1, 0.01, 0.3]
         A = jacobian(p, 0.0123, y)
-        S = np.r_[[1e-4, 1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-4],
-                  [1e-2, 1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-2, 1e-2]]
-        Afd = np.column_stack([(derivative(p, 0.0123, y + e) - derivative(p, 0.0123, y - e)) / (2 * e[j])
-                               for j, e in enumerate(np.diag(S * 1e-3))])
+        S = np.r_[
+            [1e-4, 1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-4], [1e-2, 1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-2, 1e-2]
+        ]
+        Afd = np.column_stack(
+            [
+                (derivative(p, 0.0123, y + e) - derivative(p, 0.0123, y - e)) / (2 * e[j])
+                for j, e in enumerate(np.diag(S * 1e-3))
+            ]
+        )
         assert np.max(np.abs(A - Afd) / (np.abs(Afd).max(axis=0) + 1e-30)) < 1e-5
 
 
@@ -138,8 +144,14 @@ def test_bad_input_keeps_branch_and_names_point(pm):
     points before stay; a start that does not converge names the point."""
     p = Parameters(omega1=300.0, rho1=0.3e-6)
     o = shoot(pm, p, transient_guess(pm, p, 0.5), 1, tol=1e-9)
-    cont = Continuation(pm, Parameters(omega1=300.0), "rho1", -2e-6, 1e-6,
-                        settings=Settings(lam_scale=1e-7, h0=1.0, samples_per_T=0))
+    cont = Continuation(
+        pm,
+        Parameters(omega1=300.0),
+        "rho1",
+        -2e-6,
+        1e-6,
+        settings=Settings(lam_scale=1e-7, h0=1.0, samples_per_T=0),
+    )
     b = cont.run(cont.start(o, -1.0))
     assert len(b) >= 2 and min(b.lam) >= 0.0
     assert "rho1=" in b.messages[-1] and "must be >= 0" in b.messages[-1]
