@@ -348,6 +348,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "only), or a netCDF file of cosim.sweep_runner",
     )
     ap.add_argument("--no-switch", action="store_true", help="no branch switching at period doublings")
+    ap.add_argument(
+        "--lam-scale",
+        type=float,
+        default=None,
+        help="parameter scale of the arclength, SI (default 1 %% of the range)",
+    )
     ap.add_argument("--workers", type=int, default=1, help="processes for the perturbed FMU runs")
     ap.add_argument("--fmu", type=Path, default=DEFAULT_FMU)
     ap.add_argument("--out", type=Path, default=Path("results") / "orbits.nc")
@@ -375,6 +381,8 @@ def main(args: argparse.Namespace) -> int:
             import xarray as xr
 
             sweep = xr.load_dataset(args.sweep)
+        from .continuation import Settings
+
         branches = compute(
             args.param,
             lo,
@@ -386,6 +394,7 @@ def main(args: argparse.Namespace) -> int:
             switch_pd=not args.no_switch,
             workers=args.workers,
             progress=not args.no_progress,
+            settings=Settings(lam_scale=args.lam_scale),
         )
     except (ValueError, KeyError, FileNotFoundError) as exc:
         print(f"gearbox-cosim orbits: error: {exc}", file=sys.stderr)

@@ -175,3 +175,34 @@ def test_fig7_stability_agrees_with_brute_force_and_fold_pair(fmu_path):
     assert any(190 <= v <= 210 for v in ag["up_down_differ"])
     folds = [e.lam for b in brs for e in b.events if e.kind == "LP" and 150 <= e.lam <= 250]
     assert len(folds) >= 2 and min(folds) < 200 < max(folds) + 10
+
+
+def test_cli_orbits(fmu_path, tmp_path, capsys):
+    """`gearbox-cosim orbits` writes the branches and the figure; a bad range is refused by name."""
+    from cosim.cli import main
+    from cosim.orbit_branch import load
+
+    out = tmp_path / "o.nc"
+    rc = main(
+        [
+            "orbits",
+            "--range",
+            "150",
+            "153",
+            "--lam-scale",
+            "1",
+            "--sweep",
+            "none",
+            "--out",
+            str(out),
+            "--fmu",
+            str(fmu_path),
+            "--no-progress",
+        ]
+    )
+    assert rc == 0 and out.with_suffix(".png").stat().st_size > 10_000
+    b = load(out)[0]
+    assert b.lam[0] == 150.0 and abs(b.lam[-1] - 153.0) < 1e-9
+    assert "1T branch in omega1" in capsys.readouterr().out
+    assert main(["orbits", "--range", "900", "50", "--out", str(out), "--fmu", str(fmu_path)]) == 2
+    assert "LO must be below HI" in capsys.readouterr().err
