@@ -57,13 +57,13 @@ class Settings:
 
     h0: float = 0.5
     h_min: float = 1e-3
-    h_max: float = 6.0
+    h_max: float = 15.0
     tol: float = 1e-9  # |G| at convergence (backlash units)
     max_iter: int = 8
     max_points: int = 1000
     lam_scale: float | None = None  # σ (SI); default 1 % of the range
     events: tuple[str, ...] = ("LP", "PD", "NS", "GR")
-    stall_points: int = 150  # stop a branch that goes this many points without a new largest λ
+    stall_points: int = 600  # stop a branch that goes this many points without a new largest λ
     stall_folds: int = 6  # ... or passes this many folds without one (a tangle of folds)
     locate_iter: int = 8
     samples_per_T: int = 320  # sampled run for the x1 extremes of each point (0: none)

@@ -32,21 +32,21 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
     c2 = Continuation(cont.pm, cont.base, cont.param, cont.lo, cont.hi, 2 * cont.n, cont.st, cont.progress)
     c2.sigma = cont.sigma
     lam = cont._lam(E.U)
-    p = cont.params(lam)
-    sp = cont.pm.split(p)
-    r = cont.pm.run(p, sp.y(E.z), c2.n)
-    base = c2._point(E.U, E.z[14], r, sp.z(r["y"]), d)
-    base.t = d
+    psi = E.z[14]
     last = None
-    for hs in (h, -h, 2 * h, -2 * h, 0.5 * h, -0.5 * h):
+    for hs in (h, -h, 2 * h, -2 * h):
+        # the Jacobian at the predictor: at the PD point itself the 2nT problem is singular along v
         try:
+            _, _, zT = c2._G(E.U + hs * d, psi)
+            J, _ = c2._jac(E.U + hs * d, psi, zT)
+            base = Point(E.U, E.z, J, d, E.orbit, {})
             U, r, zT, _ = c2._correct(base, hs, direction=d)
         except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
             last = exc
             continue
         if np.linalg.norm(U[:-1] - E.U[:-1]) > 0.2 * abs(hs):  # off the nT orbit: the new branch
             away = (U - E.U) / np.linalg.norm(U - E.U)
-            Q = c2._point(U, E.z[14], r, zT, away)
+            Q = c2._point(U, psi, r, zT, away)
             return c2, Q
     raise ShootingError(
         f"branch switching at the period doubling {cont.param}={lam:.6g} {cont.unit} failed: "
