@@ -36,6 +36,11 @@ def main() -> None:
     ap.add_argument("--hi", type=float, default=900.0)
     ap.add_argument("--workers", type=int, default=1, help="processes for the perturbed runs")
     ap.add_argument("--no-sweep", action="store_true", help="no brute-force baseline; transient starts")
+    ap.add_argument(
+        "--sweep",
+        default=None,
+        help="a saved sweep (netCDF) instead of running it: its own recorded wall time is the baseline",
+    )
     a = ap.parse_args()
     print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
 
@@ -65,7 +70,16 @@ def main() -> None:
     # (2) the 1T branch over the range
     sweep = None
     t_sweep = float("nan")
-    if not a.no_sweep:
+    if a.sweep:
+        import xarray as xr
+
+        sweep = xr.load_dataset(a.sweep).sel(value=slice(a.lo, a.hi))
+        t_sweep = float(sweep.attrs["wall_time_s"])
+        print(
+            f"brute-force up/down sweep from {a.sweep}: {sweep.sizes['value']} values x 2 branches, "
+            f"{t_sweep:.1f} s when it ran ({len(seeds_from_sweep(sweep))} 1T points seed the continuation)"
+        )
+    elif not a.no_sweep:
         t0 = time.perf_counter()
         sweep = fig7_sweep(True, workers=2, fmu=FMU, progress=False, lo=a.lo, hi=a.hi)
         t_sweep = time.perf_counter() - t0

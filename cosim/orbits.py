@@ -206,7 +206,7 @@ def plot(branches: list[Branch], sweep=None, axes=None, unit: str | None = None)
                 marker=mk,
                 s=40,
                 facecolor="none" if mk != "x" else c,
-                edgecolor=c,
+                edgecolor=None if mk == "x" else c,
                 zorder=4,
                 label=lab,
             )
@@ -216,7 +216,7 @@ def plot(branches: list[Branch], sweep=None, axes=None, unit: str | None = None)
                 marker=mk,
                 s=40,
                 facecolor="none" if mk != "x" else c,
-                edgecolor=c,
+                edgecolor=None if mk == "x" else c,
                 zorder=4,
                 label=lab,
             )

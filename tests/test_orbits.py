@@ -206,3 +206,16 @@ def test_cli_orbits(fmu_path, tmp_path, capsys):
     assert "1T branch in omega1" in capsys.readouterr().out
     assert main(["orbits", "--range", "900", "50", "--out", str(out), "--fmu", str(fmu_path)]) == 2
     assert "LO must be below HI" in capsys.readouterr().err
+
+
+def test_monodromy_in_parallel_instances_equals_serial(fmu, pm):
+    """The perturbed runs split over two worker processes (own FMU instances) give the same
+    monodromy, bit for bit, as one instance."""
+    p = Parameters(omega1=600.0)
+    y = transient_guess(pm, p, 0.1)
+    z = pm.split(p).z(y)
+    par = PeriodMap(fmu, workers=2)
+    try:
+        assert np.array_equal(par.monodromy(p, z, 1), pm.monodromy(p, z, 1))
+    finally:
+        par.close()
