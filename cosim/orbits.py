@@ -245,10 +245,12 @@ def _png(fig) -> bytes:
 
 
 def agreement(branches: list[Branch], sweep, n: int = 1, tol: float = 0.05) -> dict:
-    """Brute-force nT points with a stable nT orbit at the same value whose δ max agrees within
-    ``tol`` × b (up and down sweeps), and the values where the up and down sweeps differ."""
+    """The brute-force nT points (up and down sweeps) at whose value a stable nT orbit exists
+    ("exists"), and those where one also has the point's δ max within ``tol`` × b ("matches": a
+    short sweep transient leaves the lightly damped modes undecayed, so this one also measures the
+    sweep's own convergence); and the values where the up and down sweeps differ (δ max by > b/10)."""
     b = Parameters().b if not branches else branches[0].attrs.get("base", {}).get("b", Parameters().b)
-    hits, total, missed = 0, 0, []
+    total, exists, matches, missing = 0, 0, 0, []
     for k in range(sweep.sizes["branch"]):
         for i, v in enumerate(sweep["value"].values):
             if int(sweep["n"].values[k, i]) != n:
@@ -256,17 +258,20 @@ def agreement(branches: list[Branch], sweep, n: int = 1, tol: float = 0.05) -> d
             total += 1
             dm = float(sweep["delta_max"].values[k, i])
             cand = [c for br in branches if br.n == n for c in br.stable_at(float(v))]
-            if any(abs(c - dm) <= tol * b for c in cand):
-                hits += 1
-            else:
-                missed.append(float(v))
+            exists += bool(cand)
+            matches += any(abs(c - dm) <= tol * b for c in cand)
+            if not cand:
+                missing.append(float(v))
     dmax = sweep["delta_max"].values
     jumps = [float(v) for i, v in enumerate(sweep["value"].values) if abs(dmax[0, i] - dmax[-1, i]) > 0.1 * b]
+    frac = lambda x: x / total if total else math.nan
     return {
-        "hits": hits,
         "total": total,
-        "fraction": hits / total if total else math.nan,
-        "missed": missed,
+        "exists": exists,
+        "fraction": frac(exists),
+        "matches": matches,
+        "match_fraction": frac(matches),
+        "missing": missing,
         "up_down_differ": jumps,
     }
 
@@ -303,8 +308,9 @@ def report_section(branches: list[Branch], sweep=None, unit: str | None = None) 
     if sweep is not None and branches:
         ag = agreement(branches, sweep)
         parts.append(
-            f"<p>Brute-force 1T points with a stable 1T orbit at the same {param} (δ max within "
-            f"5 % of b): {ag['hits']} of {ag['total']} ({100 * ag['fraction']:.1f} %). Up and down "
+            f"<p>Brute-force 1T points with a stable 1T orbit at the same {param}: {ag['exists']} of "
+            f"{ag['total']} ({100 * ag['fraction']:.1f} %); with δ max within 5 % of b too: {ag['matches']} "
+            f"({100 * ag['match_fraction']:.1f} %). Up and down "
             f"sweeps differ at: {', '.join(f'{v:g}' for v in ag['up_down_differ']) or 'none'} "
             f"{unit_si}.</p>"
         )
