@@ -58,7 +58,7 @@ class Settings:
     h0: float = 0.5
     h_min: float = 1e-3
     h_max: float = 15.0
-    tol: float = 1e-9  # |G| at convergence (backlash units)
+    tol: float = 1e-9  # |G| at convergence, relative to |X| (at least 1 backlash unit)
     max_iter: int = 8
     max_points: int = 1000
     lam_scale: float | None = None  # σ (SI); default 1 % of the range
@@ -213,7 +213,9 @@ class Continuation:
             U = U + dU
             G2, r, zT = self._G(U, psi)
             H2 = np.append(G2, rhs(U))
-            if np.linalg.norm(G2) <= self.st.tol and np.linalg.norm(dU) <= 1e-6 * max(1.0, np.linalg.norm(U)):
+            scale = max(1.0, np.linalg.norm(U[:-1]))  # the noise floor of G grows with the orbit
+            small = np.linalg.norm(dU) <= 1e-6 * max(1.0, np.linalg.norm(U))
+            if np.linalg.norm(G2) <= self.st.tol * scale and small:
                 return U, r, zT, it
             if it == 3:  # slow: the Jacobian moved (multipliers turn fast with λ at long periods)
                 A[:-1] = self._jac(U, psi, zT)[0]
