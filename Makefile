@@ -38,6 +38,7 @@ bench: fmu
 	$(BIN)/python benchmarks/bench_cosim_accuracy.py
 	$(BIN)/python benchmarks/bench_sweep_scale.py
 	$(BIN)/python benchmarks/bench_sweep.py --points 86
+	$(BIN)/python benchmarks/bench_orbits.py
 
 clean:
 	rm -rf build results
