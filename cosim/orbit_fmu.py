@@ -1,7 +1,7 @@
 """The period map of the gearbox FMU: one FMI run of n forcing periods from a given state.
 
 The one place where the orbit tools (:mod:`cosim.shooting`, :mod:`cosim.continuation`) touch
-FMI, through fmpy's public :class:`fmpy.fmi2.FMU2Slave` API. Every evaluation resets the
+FMI, through the harness's FMU host (:class:`cosim.fmu_host.FMUHost`). Every evaluation resets the
 instance (``fmi2Reset``), sets the parameters and the start state through the FMU's ``x0_*``
 parameters (``init_mode`` 1), initialises at t = 0, hands the eq. (7) torques to the harmonic
 inputs (``Td_amp``, ``Td_omega``, ...: the whole signal, so one ``fmi2DoStep`` of n T is exact)
@@ -35,55 +35,32 @@ class PeriodMapFMU:
     """
 
     def __init__(self, path: str | Path, h_max: float = 2.0e-5, name: str = "orbits") -> None:
-        import scipy.linalg  # noqa: F401  (pythonfmu heap issue: load libgfortran in the host first)
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            calloc,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-            free,
-        )
+        from .fmu_host import FMUHost
 
         self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"{self.path}: build it with `python -m gearbox_fmu build`")
-        md = read_model_description(str(self.path), validate=False)
-        if not md.coSimulation or not md.coSimulation.canGetAndSetFMUstate:
-            raise ValueError(f"{self.path}: needs a co-simulation FMU with canGetAndSetFMUstate")
-        self.vars = {v.name: v for v in md.modelVariables}
-        missing = [
-            n for n in ("init_mode", *("x0_" + s for s in STATE_NAMES), *_INPUTS) if n not in self.vars
-        ]
-        if missing:
-            raise ValueError(f"{self.path}: not the gearbox FMU (no {', '.join(missing)})")
+        self.host = FMUHost(self.path, name)  # the one wrapper of fmpy's FMU2Slave
+        md = self.host.md
+        try:
+            if not md.coSimulation.canGetAndSetFMUstate:
+                raise ValueError(f"{self.path}: needs a co-simulation FMU with canGetAndSetFMUstate")
+            self.vars = self.host.vars
+            missing = [
+                n for n in ("init_mode", *("x0_" + s for s in STATE_NAMES), *_INPUTS) if n not in self.vars
+            ]
+            if missing:
+                raise ValueError(f"{self.path}: not the gearbox FMU (no {', '.join(missing)})")
+        except ValueError:
+            self.host.close()
+            raise
         self.h_max = float(h_max)
-        self.messages: list[str] = []
-
-        def logger(env, instance, status, category, message):  # noqa: ARG001
-            self.messages.append((message or b"").decode("utf-8", "replace"))
-
-        self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(logger)
-        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._dir = extract(str(self.path))
-        self.fmu = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=self._dir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
+        self.fmu = self.host.fmu
         self._initialised = False
         self._real = [n for n, v in self.vars.items() if v.causality == "parameter" and v.type == "Real"]
         self._int = [n for n, v in self.vars.items() if v.causality == "parameter" and v.type == "Integer"]
-        self._vr_real = [self.vars[n].valueReference for n in self._real]
-        self._vr_int = [self.vars[n].valueReference for n in self._int]
-        self._vr_in = [self.vars[n].valueReference for n in _INPUTS]
-        self._vr_out = [self.vars[n].valueReference for n in (*STATE_NAMES, "delta_max", "delta_min")]
+        self._vr_real = [self.vars[n].vr for n in self._real]
+        self._vr_int = [self.vars[n].vr for n in self._int]
+        self._vr_in = [self.vars[n].vr for n in _INPUTS]
+        self._vr_out = [self.vars[n].vr for n in (*STATE_NAMES, "delta_max", "delta_min")]
         self.runs = 0
 
     def _values(self, p: Parameters, y0: np.ndarray, h_max: float | None) -> dict[str, float]:
@@ -98,13 +75,13 @@ class PeriodMapFMU:
         try:
             return fn(*args)
         except FMICallException as exc:
-            msg = "; ".join(m for m in self.messages[-3:] if m) or "(no message)"
+            msg = "; ".join(m for _, _, m in self.host.messages[-3:] if m) or "(no message)"
             raise OrbitFMUError(f"{what} failed (status {exc.status}): {msg}") from None
 
     def start(self, p: Parameters, y0: np.ndarray, h_max: float | None = None) -> None:
         """Reset, set parameters and start state, initialise at t = 0, set the eq. (7) inputs."""
         f = self.fmu
-        self.messages.clear()
+        self.host.messages.clear()
         if self._initialised:
             self._call("fmi2Reset", f.reset)
         self._call("fmi2SetupExperiment", f.setupExperiment, None, 0.0)
@@ -143,7 +120,7 @@ class PeriodMapFMU:
         T = p.T
         out: dict[str, np.ndarray | float] = {}
         if samples:
-            vr = [self.vars[m].valueReference for m in names]
+            vr = [self.vars[m].vr for m in names]
             k = n * samples
             rows = np.empty((k, len(names)))
             ext = np.empty((k, 2))
@@ -167,20 +144,9 @@ class PeriodMapFMU:
         return out
 
     def close(self) -> None:
-        import shutil
-
-        if self.fmu is None:
-            return
-        try:
-            if self._initialised:
-                try:
-                    self.fmu.terminate()
-                except Exception:
-                    pass
-            self.fmu.freeInstance()
-        finally:
+        if self.fmu is not None:
             self.fmu = None
-            shutil.rmtree(self._dir, ignore_errors=True)
+            self.host.close()
 
     def __enter__(self) -> PeriodMapFMU:
         return self

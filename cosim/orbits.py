@@ -3,7 +3,7 @@
 Computes the nT orbits of the gearbox FMU over a parameter range (:func:`compute`: shooting
 :mod:`cosim.shooting`, continuation and special points :mod:`cosim.continuation`, data
 :mod:`cosim.orbit_branch`), draws them over the brute-force up/down sweep of the same range
-(:func:`plot`; the sweep from :func:`cosim.sweep_runner.sweep`) and renders an HTML fragment for
+(:func:`plot`; the sweep from :func:`cosim.sweep.sweep`) and renders an HTML fragment for
 the report (:func:`report_section`). Stable orbits are solid lines, unstable dashed, special
 points marked.
 """
@@ -31,8 +31,21 @@ __all__ = ["compute", "plot", "report_section", "seeds_from_sweep", "fig7_sweep"
 _MARKERS = {"LP": ("o", "C3"), "PD": ("s", "C2"), "NS": ("D", "C4"), "GR": ("x", "k"), "BP": ("^", "C1")}
 
 
+def sweep_dataset(sweep):
+    """The brute-force sweep as a Dataset over (branch, value): a :class:`~cosim.sweep_result.SweepResult`
+    (from :func:`cosim.sweep.sweep`) or its Dataset, the continuation axis renamed ``value``."""
+    from .sweep_result import SweepResult
+
+    ds = sweep.ds if isinstance(sweep, SweepResult) else sweep
+    if "value" not in ds.dims:
+        (axis,) = [d for d in ds["status"].dims if d != "branch"]
+        ds = ds.rename({axis: "value"})
+    return ds
+
+
 def seeds_from_sweep(ds, n: int = 1) -> list[tuple[float, np.ndarray]]:
     """(value, end state) of the sweep points classified nT (both branches), sorted by value."""
+    ds = sweep_dataset(ds)
     out = []
     for b in range(ds.sizes["branch"]):
         for i, v in enumerate(ds["value"].values):
@@ -51,7 +64,7 @@ def fig7_sweep(
 ):
     """The up/down brute-force sweep of Fig. 7 (ω1, the reproduction plan's grid and settings)."""
     from .reproduce import make_plan
-    from .sweep_runner import sweep
+    from .sweep import sweep
 
     plan = make_plan(quick)
     spec = next(s for s in plan.sweeps if s.name == "fig7")
@@ -152,6 +165,7 @@ def plot(branches: list[Branch], sweep=None, axes=None, unit: str | None = None)
         fig, axes = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
     fig = axes[0].figure
     if sweep is not None:
+        sweep = sweep_dataset(sweep)
         v = sweep["value"].values * f
         for k, (b, mk, col) in enumerate(
             zip(sweep["branch"].values, ("^", "v"), ("0.55", "0.75"), strict=False)
@@ -251,6 +265,7 @@ def agreement(branches: list[Branch], sweep, n: int = 1, tol: float = 0.05) -> d
     sweep's own convergence); and the values where the up and down sweeps differ (δ max by > b/10)."""
     b = Parameters().b if not branches else branches[0].attrs.get("base", {}).get("b", Parameters().b)
     total, exists, matches, missing = 0, 0, 0, []
+    sweep = sweep_dataset(sweep)
     for k in range(sweep.sizes["branch"]):
         for i, v in enumerate(sweep["value"].values):
             if int(sweep["n"].values[k, i]) != n:
@@ -351,7 +366,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--sweep",
         default="none",
         help="brute-force sweep to draw and seed from: 'none', 'quick' (Fig. 7 grid, omega1 "
-        "only), or a netCDF file of cosim.sweep_runner",
+        "only), or a netCDF file of a sweep (cosim.sweep)",
     )
     ap.add_argument("--no-switch", action="store_true", help="no branch switching at period doublings")
     ap.add_argument(
