@@ -96,6 +96,8 @@ class Source:
     calculated: ClassVar[tuple[str, ...]] = ()
     units: ClassVar[dict[str, str]] = {}
     descriptions: ClassVar[dict[str, str]] = {}
+    #: physical limits of the real parameters {name: (lo, hi)}, inclusive, in their units
+    limits: ClassVar[dict[str, tuple[float, float]]] = {}
 
     def __init__(self, **params: Any) -> None:
         self._p: dict[str, Any] = dict(self.parameters)
@@ -132,7 +134,7 @@ class Source:
             self._p[name] = self._coerce(name, value)
             if self.ready:
                 try:
-                    self._validate()
+                    self._check()
                 except ValueError:
                     self._p[name] = old
                     raise
@@ -159,7 +161,7 @@ class Source:
     # ------------------------------------------------------------------ life cycle
     def setup(self, t0: float = 0.0) -> Source:
         """Validate the parameters, precompute, start the clock at ``t0``."""
-        self._validate()
+        self._check()
         self._prepare()
         self._cache = None
         self.time = float(t0)
@@ -196,6 +198,16 @@ class Source:
     def _evaluate(self, t: np.ndarray, u: dict[str, Any]) -> dict[str, Any]:
         raise NotImplementedError
 
+    def _check(self) -> None:
+        """Every parameter within its physical limits, then the model's own checks (:meth:`_validate`)."""
+        for name, (lo, hi) in self.limits.items():
+            v = self._p[name]
+            if not lo <= v <= hi:  # (NaN too)
+                unit = self.units.get(name, "1")
+                raise ValueError(f"parameter {name}={v!r} {unit} of {self.name} must be within "
+                                 f"[{lo:g}, {hi:g}] {unit}")
+        self._validate()
+
 
 class HarmonicTorque(Source):
     """Harmonic torque, paper eq. (7): ``T = Tm + Tr sin(omega t + phi)`` [N.m].
@@ -213,6 +225,7 @@ class HarmonicTorque(Source):
     outputs = ("T", "T_mean", "T_amp", "T_omega", "T_phase")
     units = {"Tm": "N.m", "Tr": "N.m", "omega": "rad/s", "phi": "rad", "T": "N.m", "T_mean": "N.m",
              "T_amp": "N.m", "T_omega": "rad/s", "T_phase": "rad"}
+    limits = {"Tm": (-1e10, 1e10), "Tr": (-1e10, 1e10), "omega": (0.0, 1e6), "phi": (-1e6, 1e6)}
     descriptions = {"Tm": "mean torque", "Tr": "torque fluctuation amplitude",
                     "omega": "angular frequency of the fluctuation", "phi": "phase of the fluctuation",
                     "T": "torque", "T_mean": "the signal's mean part (= Tm)",
@@ -293,6 +306,10 @@ class WindTorque(Source):
         "L1": "longitudinal integral scale parameter 8.1 Lambda1",
     }
     V_MIN = 0.1  # m/s
+    limits = {"V_mean": (0.0, 100.0), "z_hub": (0.0, 1000.0), "duration": (0.0, 1e7),
+              "dt_wind": (0.0, 3600.0), "rho": (0.0, 100.0), "R": (-1e3, 1e3), "beta": (-math.pi, math.pi),
+              "omega1": (0.0, 1e5), "Tdm": (0.0, 1e10), "I_ref": (-1.0, 1.0)}
+    MAX_SAMPLES = 10_000_000  # of the synthetic wind series (duration / dt_wind)
 
     def _validate(self) -> None:
         p = self._p
@@ -307,6 +324,9 @@ class WindTorque(Source):
             raise ValueError(f"parameter speed_feedback={p['speed_feedback']!r} must be 0 or 1")
         if p["duration"] < 4 * p["dt_wind"]:
             raise ValueError(f"parameter duration={p['duration']!r} s must be >= 4 dt_wind")
+        if p["duration"] > self.MAX_SAMPLES * p["dt_wind"]:
+            raise ValueError(f"parameter duration={p['duration']!r} s must be <= {self.MAX_SAMPLES} dt_wind "
+                             f"(dt_wind={p['dt_wind']!r} s): the wind series would not fit in memory")
 
     def _prepare(self) -> None:
         p = self._p
@@ -402,6 +422,8 @@ class GeneratorLoad(Source):
     input_start = {"omega_g": OMEGA2}
     outputs = ("Tg",)
     LAWS = {0: "harmonic", 1: "region-2 K omega^2", 2: "slip"}
+    limits = {"Tgm": (-1e10, 1e10), "Tgr": (-1e10, 1e10), "omega2": (0.0, 1e6), "phig": (-1e6, 1e6),
+              "K": (0.0, 1e10), "k": (0.0, 1e12), "omega_sync": (-1e6, 1e6)}
     units = {"Tgm": "N.m", "Tgr": "N.m", "omega2": "rad/s", "phig": "rad", "K": "N.m.s2/rad2",
              "k": "N.m.s/rad", "omega_sync": "rad/s", "omega_g": "rad/s", "Tg": "N.m"}
     descriptions = {"law": "0 harmonic (eq. 7), 1 region-2 K omega_g^2, 2 slip "

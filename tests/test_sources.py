@@ -76,6 +76,24 @@ def test_bad_input_is_refused_with_its_name():
     assert h.get("omega") == Parameters().omega1  # and the old value kept
 
 
+@pytest.mark.parametrize("cls", [HarmonicTorque, WindTorque, GeneratorLoad])
+def test_every_real_parameter_has_physical_limits(cls):
+    """Beyond its upper limit every real parameter is refused, naming value, unit and bound."""
+    reals = [n for n, v in cls.parameters.items() if isinstance(v, float)]
+    for name in reals:
+        assert name in cls.limits, name
+        lo, hi = cls.limits[name]
+        assert lo <= cls.parameters[name] <= hi
+        with pytest.raises(ValueError, match=f"{name}=") as exc:
+            cls(**{name: hi * 10 + 1}).setup()
+        assert "must be" in str(exc.value)
+
+
+def test_wind_series_length_is_bounded():
+    with pytest.raises(ValueError, match="would not fit in memory"):
+        WindTorque(duration=1e7, dt_wind=1e-3).setup()
+
+
 # ------------------------------------------------------------------------------ harmonic, generator
 def test_harmonic_torque_eq7():
     h = HarmonicTorque(Tm=400.0, Tr=300.0, omega=500 * RPM, phi=0.3).setup()
