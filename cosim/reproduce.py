@@ -16,14 +16,15 @@ import math
 import os
 import platform
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import xarray as xr
 
 from gearbox_fmu.parameters import RPM, Parameters
 
-from .studies import DEFAULT_FMU, STATE_NAMES, WINDOW_VARS, PointResult, Settings, classify, run_case
+from .points import case_dataset
+from .studies import DEFAULT_FMU, Settings, classify, run_case
 
 
 @dataclass(frozen=True)
@@ -145,32 +146,6 @@ def tiny_plan(backend: str = "fmu", workers: int = 2) -> Plan:
     return Plan("tiny", cases, sweeps, cs, ss, workers=workers)
 
 
-def case_dataset(name: str, r: PointResult, cls: dict, st: Settings) -> xr.Dataset:
-    """One operating point as a Dataset: window signals and states, Poincaré samples, classes."""
-    from .studies import POINCARE_VARS, UNITS
-
-    dv = {n: ("time", r.w[n], {"units": UNITS.get(n, "1")}) for n in WINDOW_VARS}
-    dv["states"] = (("time", "state"), r.Yw)
-    dv["poincare"] = (("tP", "var"), r.P)
-    attrs = {
-        "case": name,
-        "wall_time_s": r.wall,
-        **{f"param.{k}": v for k, v in r.params.as_dict().items()},
-        **{f"settings.{k}": v for k, v in st.as_dict().items()},
-        **{f"class.{k}": (v if isinstance(v, str) else float(v)) for k, v in cls.items()},
-    }
-    return xr.Dataset(
-        dv,
-        coords={
-            "time": ("time", r.t, {"units": "s"}),
-            "tP": ("tP", r.tP, {"units": "s"}),
-            "var": list(POINCARE_VARS),
-            "state": list(STATE_NAMES),
-        },
-        attrs=attrs,
-    )
-
-
 def run_case_task(task: tuple, progress=None) -> tuple[str, xr.Dataset]:
     """One operating point in a worker (its runner reused): (name, Dataset)."""
     from .sweep_runner import _runner
@@ -234,12 +209,13 @@ def report_only(out: Path) -> int:
     if not data.is_dir():
         raise SystemExit(f"{data}: no data of an earlier run")
     cases = {p.stem[5:]: xr.load_dataset(p) for p in sorted(data.glob("case_*.nc"))}
-    sweeps = {}
+    sweeps, extra = {}, {}
     for p in sorted(data.glob("sweep_*.nc")):
         ds = xr.load_dataset(p)
-        sweeps[ds.attrs["figure"]] = ds
+        (extra if ds.attrs["figure"].endswith("-prior") else sweeps)[ds.attrs["figure"]] = ds
+    beside = {f"{k} (the prior)": {**sweeps, k[: -len("-prior")]: ds} for k, ds in extra.items()}
     meta = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-    print(f"report: {write_report(cases, sweeps, meta, out)}")
+    print(f"report: {write_report(cases, sweeps, meta, out, extra_sweeps=beside)}")
     return 0
 
 
@@ -273,7 +249,27 @@ def _add_args(ap: argparse.ArgumentParser) -> None:
         action="store_true",
         help="rebuild the report from the data of an earlier run in --out (no simulation)",
     )
+    ap.add_argument(
+        "--no-scans",
+        action="store_true",
+        help="skip the assumption scans (the studies at the priors; causes without scans)",
+    )
     ap.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)  # the end-to-end test
+
+
+def scanned_plan(plan: Plan, rpm: float, prior: float) -> tuple[Plan, dict[str, str]]:
+    """The plan's sweeps with the e_r study (Fig. 11) at ``rpm``, its operating points left to the
+    scans; plus the Fig. 11 sweep at the ``prior`` speed beside it (name -> label)."""
+    sweeps, extra = [], {}
+    for sp in plan.sweeps:
+        if sp.name == "fig11":
+            sweeps.append(replace(sp, base={**sp.base, "omega1": rpm * RPM}))
+            if rpm != prior:
+                sweeps.append(replace(sp, name="fig11-prior", base={**sp.base, "omega1": prior * RPM}))
+                extra["fig11-prior"] = f"Fig. 11 at {prior:g} r/min (the prior)"
+        else:
+            sweeps.append(sp)
+    return replace(plan, cases={}, sweeps=tuple(sweeps)), extra
 
 
 def main(args: argparse.Namespace) -> int:
@@ -295,7 +291,27 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    scan, extra = None, {}
+    if not (args.tiny or getattr(args, "no_scans", False)):
+        from . import scans
+        from .assumptions import BY_NAME
+        from .sweep_runner import Workers, close_runner, save
+
+        with Workers(plan.workers) as pool:
+            scan, cases = scans.scan_cases(plan, pool, Path(args.fmu),
+                                           scan_settings=make_plan(True, args.backend).case_settings)
+        close_runner()
+        for name, ds in cases.items():
+            save(ds, out / "data" / f"case_{name}.nc")
+        plan, extra = scanned_plan(plan, scan.choice["er_speed"], BY_NAME["er_speed"].prior)
     res = run_plan(plan, out, Path(args.fmu))
+    if scan is not None:
+        res["timings"] = {"assumption scans": sum(set(scan.wall.values())), **res["timings"]}
+        res["cases"] = cases
+    sweeps = {k: v for k, v in res["sweeps"].items() if k not in extra}
+    beside = {label: {**sweeps, "fig11": res["sweeps"][k]} for k, label in extra.items()}
+    if scan is not None:
+        scans.scan_signals(scan, res["cases"], sweeps)
     meta = {
         "mode": plan.mode,
         "backend": args.backend,
@@ -307,9 +323,11 @@ def main(args: argparse.Namespace) -> int:
         "sweep_settings": plan.sweep_settings.as_dict(),
         "n_chunks": plan.n_chunks,
         "timings": res["timings"],
+        "choices": {} if scan is None else {k: str(v) for k, v in scan.choice.items()},
     }
-    path = write_report(res["cases"], res["sweeps"], meta, out)
-    meta["timings"]["report"] = time.perf_counter() - t0 - res["timings"]["total"]
+    path = write_report(res["cases"], sweeps, meta, out, scan=scan, extra_sweeps=beside)
+    meta["timings"]["report"] = time.perf_counter() - t0 - sum(
+        v for k, v in res["timings"].items() if k in ("total", "assumption scans"))
     meta["wall_time_s"] = time.perf_counter() - t0
     (out / "run.json").write_text(json.dumps(meta, indent=2))
     print(f"report: {path}  ({meta['wall_time_s']:.0f} s, {plan.mode} mode, {args.backend})")

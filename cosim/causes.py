@@ -1,0 +1,142 @@
+"""The measured cause of each verdict other than "reproduced", computed for that claim.
+
+In order: the scanned conditions that flip the claim (:mod:`cosim.scans`), the printed-equation
+variant and the Table-1 misprints that do (:mod:`cosim.forensics`), else the claim's own measured
+quantity over every scanned run (its range against the threshold), plus evidence particular to a
+claim where a measurement explains it (the Fig. 7(a) peak: the f_m amplitude against ω of each
+signal, the linear response and the modal participation in the mesh). No fixed sentences: a text
+only says what these measurements gave.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .assumptions import BY_NAME
+from .checks import REPRODUCED, Data
+
+
+def _fmt(x: float) -> str:
+    return "∞" if math.isinf(x) else f"{x:.3g}"
+
+
+def from_scans(cid: str, scan) -> tuple[str, list[float]]:
+    """What the scans say of claim ``cid``: values that flip it, and its margins over all runs."""
+    flips, margins = [], []
+    for name, per_value in (scan.rows if scan else {}).items():
+        a = BY_NAME[name]
+        ok = []
+        for v, rows in per_value.items():
+            for r in rows:
+                if r.claim.id != cid:
+                    continue
+                margins.append(r.outcome.margin)
+                if r.verdict == REPRODUCED:
+                    ok.append(v)
+        if ok:
+            chosen = scan.choice.get(name)
+            n_c = scan.held[name].get(chosen, 0)
+            n_of = len(per_value[chosen]) if chosen in per_value else 0
+            best = max(ok, key=lambda v: scan.held[name][v])
+            flips.append(
+                f"holds with {a.name} = {', '.join(a.label(v) for v in ok)} (at {a.label(best)}: "
+                f"{scan.held[name][best]} of the {n_of} affected claims hold, against {n_c} at the "
+                f"chosen {a.label(chosen)})"
+            )
+    return "; ".join(flips), [m for m in margins if np.isfinite(m) or math.isinf(m)]
+
+
+def from_forensics(cid: str, forensics: dict | None) -> str:
+    """The misprint search and the printed-equation variant for ``cid`` (:mod:`cosim.forensics`)."""
+    if not forensics or cid not in forensics.get("claims", {}):
+        return ""
+    f = forensics["claims"][cid]
+    parts = []
+    pv = f.get("printed")
+    if pv:
+        parts.append(f"printed equations: {pv['verdict']} ({pv['measured']})")
+    flips = f.get("flips", [])
+    if flips:
+        ok = [x for x in flips if not x.get("breaks")]
+        bad = [x for x in flips if x.get("breaks")]
+        txt = f"of {f['tried']} Table-1 changes {len(flips)} flip it on its own study"
+        if ok:
+            txt += "; without breaking a holding claim: " + ", ".join(x["change"] for x in ok)
+        if bad:
+            txt += "; breaking holding claims: " + ", ".join(
+                f"{x['change']} (breaks {', '.join(x['breaks'])})" for x in bad[:4])
+        parts.append(txt)
+    elif "tried" in f:
+        best = f.get("best")
+        parts.append(f"none of {f['tried']} Table-1 changes flips it"
+                     + (f" (closest: {best['change']}, {best['measured']})" if best else ""))
+    return "; ".join(parts)
+
+
+def fig7_peak_evidence(d: Data) -> str:
+    """f_m amplitude peak against ω per signal, the linear response and the mesh modes."""
+    from gearbox_fmu.modes import mesh_modes, mesh_response
+
+    from .claims import fm_amplitude
+
+    ds = d.sweeps.get("fig7")
+    if ds is None:
+        return ""
+    from .checks import params
+
+    p = params(ds.isel(value=0).assign_attrs(**{"param.omega1": float(ds.value.values[0])}))
+    parts = []
+    for sig in ("x1", "theta_1", "delta"):
+        if "A_" + sig in ds:
+            w, up, down = fm_amplitude(ds, sig)
+            parts.append(f"{sig} {w[int(np.nanargmax(np.fmax(up, down)))]:g}")
+    w1 = np.linspace(50.0, 900.0, 1701)
+    dl, q = mesh_response(p, p.z1 * w1)
+    lin = {"δ": np.abs(dl), "x1": np.abs(q[:, 1]), "y1": np.abs(q[:, 2]), "θ1": np.abs(q[:, 3]),
+           "Fm": np.abs((p.km + 1j * p.z1 * w1 * p.cm) * dl)}
+    lin_pk = ", ".join(f"{k} {w1[int(np.argmax(v))]:.0f}" for k, v in lin.items())
+    m = mesh_modes(p)
+    order = np.argsort(-m.mesh_share)[:3]
+    shares = ", ".join(f"{m.omega[i]:.1f} rad/s {m.mesh_share[i]:.1%} (ω = {m.omega[i] / p.z1:.0f})"
+                       for i in order)
+    i330 = int(np.argmin(np.abs(w1 - 330.0)))
+    i_pk = int(np.argmax(lin["δ"]))
+    return (f"f_m amplitude peaks (nonlinear sweep, rad/s): {', '.join(parts)}; linear response "
+            f"|·/e| peaks: {lin_pk}; at 330 rad/s |δ/e| is {lin['δ'][i330] / lin['δ'][i_pk]:.2f} of its "
+            f"peak. Mesh-compliance shares of the modes: {shares}: the mode the paper names "
+            f"(6554.5 rad/s) carries a small share, so its resonance at ω = 328 is no peak of ours")
+
+
+EVIDENCE = {"fig7a-peak": fig7_peak_evidence}
+
+
+def cause(row, d: Data, scan=None, forensics: dict | None = None) -> str:
+    """The cause text of one row (empty for a reproduced claim)."""
+    if row.verdict == REPRODUCED:
+        return ""
+    cid = row.claim.id
+    flips, margins = from_scans(cid, scan)
+    parts = []
+    if flips:
+        parts.append("Scans: " + flips + ".")
+    elif margins:
+        mm = [m for m in margins if not math.isnan(m)]
+        if mm:
+            parts.append(f"No scanned condition flips it ({len(margins)} runs): {row.outcome.quantity} "
+                         f"ranges {_fmt(min(mm))}-{_fmt(max(mm))} (1 meets the paper's words).")
+    else:
+        m = row.outcome.margin
+        if row.outcome.quantity and not math.isnan(m):
+            parts.append(f"{row.outcome.quantity} = {_fmt(m)} (1 meets the paper's words); "
+                         "no open condition of this claim is scanned.")
+    fx = from_forensics(cid, forensics)
+    if fx:
+        parts.append("Forensics: " + fx + ".")
+    ev = EVIDENCE.get(cid)
+    if ev is not None:
+        txt = ev(d)
+        if txt:
+            parts.append(txt + ".")
+    return " ".join(parts)

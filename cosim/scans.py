@@ -1,0 +1,232 @@
+"""Scans of the open conditions (:mod:`cosim.assumptions`) through the gearbox FMU.
+
+Operating points run on the studies' worker pool (:class:`cosim.sweep_runner.Workers`, one FMU
+per worker, both cores) like the reproduction's own points; the signal assumptions re-read the
+recorded signals of the primary run. One assumption varies at a time, the others at their
+prior (the transient and initial state are chosen first, the e_r study's speed is scanned
+with them). Usage: ``gearbox-cosim scan [--quick] [--out DIR]`` (report: ``DIR/scan.html``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from gearbox_fmu.parameters import Parameters
+
+from . import claims as cl
+from .assumptions import ASSUMPTIONS, BY_NAME, choose, holding, speed_changes
+from .checks import Data
+from .studies import DEFAULT_FMU, Settings, classify
+
+
+@dataclass(frozen=True)
+class CaseTask:
+    """One operating point: its case name, Parameters changes, settings, initial-state kind."""
+
+    name: str
+    changes: tuple  # sorted (key, value) pairs
+    settings: tuple  # sorted Settings items
+    init: str = "equilibrium"
+
+    @classmethod
+    def make(cls, name: str, changes: dict, st: Settings, init: str = "equilibrium") -> CaseTask:
+        return cls(name, tuple(sorted(changes.items())), tuple(sorted(st.as_dict().items())), init)
+
+
+def initial_state(p: Parameters, kind: str) -> np.ndarray | None:
+    """The start state of ``kind`` (:data:`cosim.assumptions.INITIAL_STATES`); None: the FMU's
+    equilibrium start."""
+    from gearbox_fmu.model import drift_free_speed, rigid_mode_speeds
+
+    if kind == "equilibrium":
+        return None
+    if kind == "undeformed":
+        return np.concatenate([np.zeros(8), rigid_mode_speeds(p, drift_free_speed(p))])
+    if kind == "zero":
+        return np.zeros(16)
+    raise ValueError(f"unknown initial state {kind!r}")
+
+
+def run_case_task(task: tuple, progress=None) -> tuple[CaseTask, xr.Dataset]:
+    """One operating point in a worker (its FMU reused): (task, Dataset of the point)."""
+    from .points import case_dataset
+    from .sweep_runner import _runner
+
+    ct, fmu = task
+    st = Settings(**dict(ct.settings))
+    p = Parameters().replace(**dict(ct.changes))
+    r = _runner(st, fmu).run_point(p, initial_state(p, ct.init), st.t_transient, st)
+    ds = case_dataset(ct.name, r, classify(r, st), st)
+    ds.attrs["initial_state"] = ct.init
+    if progress is not None:
+        progress.put(1)
+    return ct, ds
+
+
+def run_cases(tasks: list[CaseTask], pool, fmu: Path, progress: bool, desc: str) -> dict:
+    """Run the distinct tasks on ``pool``: {task: Dataset}."""
+    from tqdm.auto import tqdm
+
+    todo = list(dict.fromkeys(tasks))
+    bar = tqdm(total=len(todo), desc=desc, unit="case", disable=not progress)
+    try:
+        res = pool.map_tasks(run_case_task, [(t, str(fmu)) for t in todo], [1] * len(todo), bar)
+    finally:
+        bar.close()
+    return dict(res)
+
+
+@dataclass
+class ScanResult:
+    """Per assumption: value -> claims holding (and the rows), the choice and how it was made."""
+
+    held: dict = field(default_factory=dict)  # name -> {value: n holding}
+    rows: dict = field(default_factory=dict)  # name -> {value: [Row]}
+    choice: dict = field(default_factory=dict)  # name -> value
+    how: dict = field(default_factory=dict)  # name -> text
+    wall: dict = field(default_factory=dict)  # name -> s
+    points: dict = field(default_factory=dict)  # name -> operating points run
+
+    def record(self, name: str, value, rows: list) -> None:
+        mine = [r for r in rows if name in r.claim.assumptions]
+        self.rows.setdefault(name, {})[value] = mine
+        self.held.setdefault(name, {})[value] = holding(mine)
+
+    def decide(self, name: str) -> None:
+        self.choice[name], self.how[name] = choose(BY_NAME[name], self.held.get(name, {}))
+
+
+def case_task(plan, name: str, st: Settings, t_tr: float, init: str = "equilibrium",
+              rpm: float | None = None) -> CaseTask:
+    """The plan's operating point ``name`` with transient ``t_tr`` [s], initial state ``init`` and,
+    for the e_r study's points, the input speed ``rpm`` (default: the prior)."""
+    spd = BY_NAME["er_speed"]
+    ch = dict(plan.cases[name])
+    if name in spd.cases:
+        ch = speed_changes(ch, spd.prior if rpm is None else rpm)
+    return CaseTask.make(name, ch, dataclasses.replace(st, t_transient=t_tr), init)
+
+
+def primary_tasks(plan, choice: dict, prior_transient: float) -> dict[str, CaseTask]:
+    """The primary operating points: the plan's settings at the chosen values (``choice``:
+    transient [s], initial_state, er_speed [r/min]); the plan's own transient when the chosen
+    transient is the scan's prior."""
+    t_c = float(choice["transient"])
+    t_p = plan.case_settings.t_transient if t_c == prior_transient else t_c
+    return {n: case_task(plan, n, plan.case_settings, t_p, choice["initial_state"], float(choice["er_speed"]))
+            for n in plan.cases}
+
+
+def _case_claim_rows(cases: dict, d: Data) -> list:
+    return cl.evaluate(dataclasses.replace(d, cases=cases, sweeps={}))
+
+
+def scan_cases(plan, pool, fmu: Path = DEFAULT_FMU, progress: bool = True,
+               scan_settings: Settings | None = None) -> tuple[ScanResult, dict]:
+    """Scan transient, initial state and the e_r speed on the operating points; return the scans
+    and the primary operating points (plan's settings, at the chosen values)."""
+    st0 = scan_settings or plan.case_settings
+    res = ScanResult()
+    tr, ini, spd = BY_NAME["transient"], BY_NAME["initial_state"], BY_NAME["er_speed"]
+    prior_tr = st0.t_transient
+
+    er = [n for n in spd.cases if n in plan.cases]
+
+    def task(name, t_tr=prior_tr, init="equilibrium", rpm=None, st=st0):
+        return case_task(plan, name, st, t_tr, init, rpm)
+
+    names = [n for n in plan.cases]
+    t0 = time.perf_counter()
+    tasks = [task(n, t_tr=v) for v in sorted(set(tr.values) | {prior_tr}) for n in names]
+    tasks += [task(n, init=k) for k in ini.values for n in names]
+    done = run_cases(tasks, pool, fmu, progress, "scan: transient, initial state")
+    d = Data({}, {})
+    for v in sorted(set(tr.values) | {prior_tr}):
+        res.record("transient", v, _case_claim_rows({n: done[task(n, t_tr=v)] for n in names}, d))
+    for k in ini.values:
+        res.record("initial_state", k, _case_claim_rows({n: done[task(n, init=k)] for n in names}, d))
+    res.wall["transient"] = res.wall["initial_state"] = time.perf_counter() - t0
+    res.points["transient"] = res.points["initial_state"] = len(set(tasks))
+    tr_prior = dataclasses.replace(tr, prior=prior_tr, values=tuple(sorted(set(tr.values) | {prior_tr})))
+    res.choice["transient"], res.how["transient"] = choose(tr_prior, res.held["transient"])
+    res.decide("initial_state")
+    t_c, i_c = res.choice["transient"], res.choice["initial_state"]
+    # the e_r study's speed, at the chosen transient and initial state
+    t0 = time.perf_counter()
+    tasks = [task(n, t_tr=t_c, init=i_c, rpm=v) for v in spd.values for n in er]
+    done.update(run_cases(tasks, pool, fmu, progress, "scan: e_r study speed"))
+    base = {n: done.get(task(n, t_tr=t_c, init=i_c)) for n in names}
+    for v in spd.values:
+        cases = {**base, **{n: done[task(n, t_tr=t_c, init=i_c, rpm=v)] for n in er}}
+        res.record("er_speed", v, _case_claim_rows({k: x for k, x in cases.items() if x is not None}, d))
+    res.wall["er_speed"] = time.perf_counter() - t0
+    res.points["er_speed"] = len(set(tasks))
+    res.decide("er_speed")
+    # primary operating points: the plan's settings at the chosen values
+    prim = primary_tasks(plan, res.choice, prior_tr)
+    missing = [t for t in prim.values() if t not in done]
+    if missing:
+        done.update(run_cases(missing, pool, fmu, progress, "primary operating points"))
+    return res, {n: done[t] for n, t in prim.items()}
+
+
+def scan_signals(res: ScanResult, cases: dict, sweeps: dict) -> None:
+    """The signal assumptions on the primary run (no new simulation: other recorded signals)."""
+    for name, attr in (("spectrum_signal", "spectrum_signal"), ("waterfall_signal", "waterfall_signal")):
+        a = BY_NAME[name]
+        for v in a.values:
+            d = Data(cases, sweeps, **{attr: v})
+            res.record(name, v, cl.evaluate(d))
+        res.decide(name)
+
+
+def scan_figure(res: ScanResult, path: Path) -> Path:
+    """One panel per assumption: affected claims holding against the scanned value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [a.name for a in ASSUMPTIONS if a.name in res.held]
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 2.6 * len(names)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        a = BY_NAME[name]
+        vals = list(res.held[name])
+        n_aff = len(next(iter(res.rows[name].values())))
+        y = [res.held[name][v] for v in vals]
+        x = np.arange(len(vals)) if not isinstance(vals[0], float) else np.array(vals)
+        ax.plot(x, y, "o-")
+        ax.axhline(n_aff, color="0.6", lw=0.8, ls="--")
+        c = res.choice.get(name)
+        if c in vals:
+            ax.plot([x[vals.index(c)]], [res.held[name][c]], "r*", ms=14, label=f"chosen: {a.label(c)}")
+            ax.legend(loc="lower right", fontsize=8)
+        if not isinstance(vals[0], float):
+            ax.set_xticks(x, [str(v) for v in vals])
+        ax.set_xlabel(f"{a.question} [{a.unit}]" if a.unit else a.question, fontsize=9)
+        ax.set_ylabel(f"claims holding [of {n_aff}]", fontsize=9)
+        ax.set_ylim(-0.5, n_aff + 0.5)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def table(res: ScanResult) -> list[dict]:
+    """Per assumption and value: the affected claims' verdicts (report, reference data)."""
+    out = []
+    for a in ASSUMPTIONS:
+        if a.name not in res.rows:
+            continue
+        for v, rows in res.rows[a.name].items():
+            out.append({"assumption": a.name, "value": a.label(v), "chosen": v == res.choice.get(a.name),
+                        "holding": res.held[a.name][v], "of": len(rows),
+                        "verdicts": {r.claim.id: r.verdict for r in rows}})
+    return out
