@@ -73,7 +73,7 @@ def grid_step(Tm: float, h_max: float = H_MAX) -> float:
 # no array view is made per step (a view costs two atomic reference-count updates)
 _K1, _K2, _K3, _K4, _TMP, _YC, _YTRY, _KN, _MY, _MK, _SC, _PQ, _Y0, _OUT = range(14)
 _NW = 14
-_WCOL = 48  # >= len(pack(p)) + 8 (the copy of p and tq in row _PQ)
+_WCOL = 56  # >= len(pack(p)) + 8 (the copy of p and tq in row _PQ)
 # row _SC: [memo valid, memo t, memo δ, memo δ̇, sin α, cos α, p/tq copied, δ max, δ min,
 # start of the span of the δ extremes]
 

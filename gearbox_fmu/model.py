@@ -30,16 +30,52 @@ PACKED = ("z1", "z2", "rb1", "rb2", "m1", "m2", "J1", "J2", "Jd", "Jg", "alpha",
           "cy1", "cx2", "cy2", "em", "er", "phim", "b", "omega1", "g")
 (Z1, Z2, RB1, RB2, M1, M2, J1, J2, JD, JG, ALPHA, KM, CM, RHO1, RHO2, KT1, KT2, CT1, CT2,
  KX1, KY1, KX2, KY2, CX1, CY1, CX2, CY2, EM, ER, PHIM, B, OMEGA1, G) = range(len(PACKED))
-# derived entries after them (computed once by pack: the kernels multiply instead of divide)
-DERIVED = ("omega2", "1/Jd", "1/Jg", "1/J1", "1/J2", "1/m1", "1/m2")
-OMEGA2, IJD, IJG, IJ1, IJ2, IM1, IM2 = range(len(PACKED), len(PACKED) + len(DERIVED))
+# derived entries after them (computed once by pack: the kernels multiply instead of divide);
+# "eta1": the sign of ρ1 sin φ1 in gear 1's kinetic coupling, −1 as the spec derives it from
+# eq. (2) (yg1 = y1 − ρ1 sin φ1), +1 in the paper's printed F_N (see EQUATIONS)
+DERIVED = ("omega2", "1/Jd", "1/Jg", "1/J1", "1/J2", "1/m1", "1/m2", "eta1")
+OMEGA2, IJD, IJG, IJ1, IJ2, IM1, IM2, ETA1 = range(len(PACKED), len(PACKED) + len(DERIVED))
+
+#: the equations a packed vector selects: "spec" (the default: ``shared/spec/model.md``) or
+#: "printed" (the paper's F_N of eq. 12 as printed: gear 1's y and θ rows with the signs of
+#: yg1 = y1 + ρ1 sin φ1, against its own eq. 2 and 4; δ stays eq. 4). The other printed
+#: slips cannot run as printed and keep the spec's form: F_L's +Tg (both mean torques would
+#: accelerate the free rotation without bound), R's stiffnesses as dampings (eq. 12's own C
+#: prints the dampings), e(t) without t (a constant: no mesh excitation at all).
+EQUATIONS = ("spec", "printed")
+_equations = ["spec"]
 
 
-def pack(p: Parameters) -> np.ndarray:
-    """Parameters as the float vector the kernels read (:data:`PACKED`, then :data:`DERIVED`)."""
+class equations:
+    """Context manager selecting the equations :func:`pack` uses by default (library variant)::
+
+        with equations("printed"):
+            sol = solve(p, 2.0)
+    """
+
+    def __init__(self, name: str) -> None:
+        if name not in EQUATIONS:
+            raise ValueError(f"equations={name!r}: one of {', '.join(EQUATIONS)}")
+        self.name = name
+
+    def __enter__(self) -> equations:
+        _equations.append(self.name)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        _equations.pop()
+
+
+def pack(p: Parameters, equations: str | None = None) -> np.ndarray:
+    """Parameters as the float vector the kernels read (:data:`PACKED`, then :data:`DERIVED`);
+    ``equations``: "spec" or "printed" (default: the innermost :class:`equations` context, else spec)."""
+    eq = _equations[-1] if equations is None else equations
+    if eq not in EQUATIONS:
+        raise ValueError(f"equations={eq!r}: one of {', '.join(EQUATIONS)}")
     v = [float(getattr(p, n)) for n in PACKED]
     v.append(v[OMEGA1] * v[Z1] / v[Z2])
     v.extend(1.0 / v[i] for i in (JD, JG, J1, J2, M1, M2))
+    v.append(-1.0 if eq == "spec" else 1.0)
     return np.array(v)
 
 
@@ -150,16 +186,18 @@ def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
     a_d = (Td - tw1) * p[IJD]
     a_g = (tw2 - Tg) * p[IJG]
 
-    # gear 1: xg1 = x1 + ρ1 cos φ1, yg1 = y1 − ρ1 sin φ1
+    # gear 1: xg1 = x1 + ρ1 cos φ1, yg1 = y1 + η ρ1 sin φ1 (η = p[ETA1]: −1 spec, +1 printed;
+    # η² = 1 and the products with η = −1 are exact, so the spec's numbers are unchanged)
     m, r = p[M1], p[RHO1]
     s, c = s1, c1
+    eta = p[ETA1]
     dph2 = (w1 + Y[iy, 11]) ** 2
     rx = m * r * dph2 * c - p[CX1] * Y[iy, 9] - p[KX1] * Y[iy, 1] - Fm * sa
-    ry = -m * r * dph2 * s - m * p[G] - p[CY1] * Y[iy, 10] - p[KY1] * Y[iy, 2] - Fm * ca
+    ry = eta * m * r * dph2 * s - m * p[G] - p[CY1] * Y[iy, 10] - p[KY1] * Y[iy, 2] - Fm * ca
     rt = tw1 - Fm * p[RB1]
-    a_t1 = (rt + r * (s * rx + c * ry)) * p[IJ1]
+    a_t1 = (rt + r * (s * rx - eta * c * ry)) * p[IJ1]
     a_x1 = rx * p[IM1] + r * s * a_t1
-    a_y1 = ry * p[IM1] + r * c * a_t1
+    a_y1 = ry * p[IM1] - eta * r * c * a_t1
 
     # gear 2: xg2 = x2 + ρ2 cos φ2, yg2 = y2 + ρ2 sin φ2
     m, r = p[M2], p[RHO2]
