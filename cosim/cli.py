@@ -229,7 +229,8 @@ def parser() -> tuple[argparse.ArgumentParser, dict]:
     sub = ap.add_subparsers(dest="command", required=True)
     add_run_parser(sub)
     extra = {}
-    for cmd, mod_name in (("reproduce", "cosim.reproduce"), ("sweep", "cosim.sweep")):
+    for cmd, mod_name in (("reproduce", "cosim.reproduce"), ("sweep", "cosim.sweep"),
+                          ("forensics", "cosim.forensics")):
         mod = _optional(mod_name)
         if isinstance(mod, Exception):
             sub.add_parser(cmd, help=f"(unavailable: {mod_name} failed to import)")

@@ -201,6 +201,12 @@ def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = Tr
     return {"cases": cases, "sweeps": sweeps, "timings": timings}
 
 
+def load_forensics(out: Path) -> dict | None:
+    """``out/forensics.json`` of ``gearbox-cosim forensics --run out``, if there is one."""
+    path = Path(out) / "forensics.json"
+    return json.loads(path.read_text(encoding="utf-8")) if path.exists() else None
+
+
 def report_only(out: Path) -> int:
     """Rebuild ``out/report.html`` from ``out/data/*.nc`` and ``out/run.json``."""
     from .report import write_report
@@ -215,7 +221,8 @@ def report_only(out: Path) -> int:
         (extra if ds.attrs["figure"].endswith("-prior") else sweeps)[ds.attrs["figure"]] = ds
     beside = {f"{k} (the prior)": {**sweeps, k[: -len("-prior")]: ds} for k, ds in extra.items()}
     meta = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-    print(f"report: {write_report(cases, sweeps, meta, out, extra_sweeps=beside)}")
+    path = write_report(cases, sweeps, meta, out, extra_sweeps=beside, forensics=load_forensics(out))
+    print(f"report: {path}")
     return 0
 
 
@@ -325,7 +332,8 @@ def main(args: argparse.Namespace) -> int:
         "timings": res["timings"],
         "choices": {} if scan is None else {k: str(v) for k, v in scan.choice.items()},
     }
-    path = write_report(res["cases"], sweeps, meta, out, scan=scan, extra_sweeps=beside)
+    path = write_report(res["cases"], sweeps, meta, out, scan=scan, extra_sweeps=beside,
+                        forensics=load_forensics(out))
     meta["timings"]["report"] = time.perf_counter() - t0 - sum(
         v for k, v in res["timings"].items() if k in ("total", "assumption scans"))
     meta["wall_time_s"] = time.perf_counter() - t0

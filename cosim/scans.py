@@ -4,7 +4,7 @@ Operating points run on the studies' worker pool (:class:`cosim.sweep_runner.Wor
 per worker, both cores) like the reproduction's own points; the signal assumptions re-read the
 recorded signals of the primary run. One assumption varies at a time, the others at their
 prior (the transient and initial state are chosen first, the e_r study's speed is scanned
-with them). Usage: ``gearbox-cosim scan [--quick] [--out DIR]`` (report: ``DIR/scan.html``).
+with them). ``gearbox-cosim reproduce`` runs them (``DIR/scans.json``, the report's scan section).
 """
 
 from __future__ import annotations
