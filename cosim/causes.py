@@ -109,7 +109,75 @@ def fig7_peak_evidence(d: Data) -> str:
             f"(6554.5 rad/s) carries a small share, so its resonance at ω = 328 is no peak of ours")
 
 
-EVIDENCE = {"fig7a-peak": fig7_peak_evidence}
+def twist_evidence(d: Data) -> str:
+    """Fig. 3(a): how much of θd and θ1 is the input shaft's twist and how much their common motion."""
+    from gearbox_fmu.model import natural_frequencies
+
+    from .checks import params, ptp
+
+    ds = d.cases.get("500rpm")
+    if ds is None:
+        return ""
+    p = params(ds)
+    tw = ptp(ds.assign(tw=ds.theta_d - ds.theta_1), "tw")
+    w = natural_frequencies(p)
+    return (f"the input shaft's twist θd − θ1 is {tw * 1e3:.3g} mrad peak-to-peak against "
+            f"{ptp(ds, 'theta_1') * 1e3:.3g} mrad of θ1: at ω1 = {p.omega1:.0f} rad/s, far below the "
+            f"first elastic mode ({w[w > 1][0]:.0f} rad/s), θd and θ1 move together")
+
+
+def jump_evidence(d: Data) -> str:
+    """Fig. 7(a) jumps: where the branches differ at all, and their f_m amplitudes there."""
+    from .checks import periodic
+    from .claims import fm_amplitude
+
+    ds = d.sweeps.get("fig7")
+    if ds is None:
+        return ""
+    w, up, down = fm_amplitude(ds, d.waterfall_signal)
+    mu, md = ds.motion.sel(branch="up").values, ds.motion.sel(branch="down").values
+    diff = mu != md
+    r = np.fmax(up, down) / np.fmin(up, down)
+    per = np.array([periodic(a) and periodic(b) for a, b in zip(mu, md, strict=True)])
+    r_per = float(np.nanmax(r[per])) if per.any() else float("nan")
+    return (f"the branches' classes differ at {int(diff.sum())} of {len(w)} speeds "
+            f"({', '.join(f'{x:g}' for x in w[diff][:8])}{' …' if diff.sum() > 8 else ''}); where both are "
+            f"periodic the f_m amplitudes agree within a ratio {r_per:.2f} (the same periodic orbit on "
+            "both branches)")
+
+
+def ranges_evidence(key: str):
+    def ev(d: Data) -> str:
+        from .claims import SWEEP_RANGES, range_table
+
+        ds = d.sweeps.get(key)
+        if ds is None:
+            return ""
+        ranges, factor, _, lab = SWEEP_RANGES[key]
+        bad = [r for r in range_table(ds, ranges, factor) if r["n"] and r["share"] < 0.5]
+        return "ranges where our classes differ: " + "; ".join(
+            f"{r['range']} (paper {r['paper']}; ours {r['ours']})" for r in bad)
+
+    return ev
+
+
+def no_impact_evidence(d: Data) -> str:
+    """Fig. 15: why class I (no impact) does not occur."""
+    ds = d.sweeps.get("fig15")
+    if ds is None:
+        return ""
+    i = int(np.argmin(ds.value.values))
+    b = float(ds.attrs.get("param.b", 40e-6))
+    dmin = float(np.nanmin(ds.delta_min.values[:, i]))
+    dmax = float(np.nanmax(ds.delta_max.values[:, i]))
+    return (f"at T_dr = {ds.value.values[i]:g} N·m δ stays in [{dmin * 1e6:.1f}, {dmax * 1e6:.1f}] µm with "
+            f"b = {b * 1e6:.0f} µm: the mean torque keeps the drive flanks in contact (δ > b), which the "
+            "paper's definition counts as class II, so class I needs δmax < b and cannot occur under load")
+
+
+EVIDENCE = {"fig7a-peak": fig7_peak_evidence, "fig3a": twist_evidence, "fig7a-jump": jump_evidence,
+            "fig7b": ranges_evidence("fig7"), "fig11b": ranges_evidence("fig11"),
+            "fig15b": ranges_evidence("fig15"), "fig15-impacts": no_impact_evidence}
 
 
 def cause(row, d: Data, scan=None, forensics: dict | None = None) -> str:

@@ -266,13 +266,16 @@ def _add_args(ap: argparse.ArgumentParser) -> None:
 
 def scanned_plan(plan: Plan, rpm: float, prior: float) -> tuple[Plan, dict[str, str]]:
     """The plan's sweeps with the e_r study (Fig. 11) at ``rpm``, its operating points left to the
-    scans; plus the Fig. 11 sweep at the ``prior`` speed beside it (name -> label)."""
+    scans; plus the Fig. 11 sweep at the ``prior`` speed beside it, on the quick plan's grid
+    (name -> label)."""
     sweeps, extra = [], {}
+    quick = {sp.name: sp.values for sp in make_plan(True).sweeps}
     for sp in plan.sweeps:
         if sp.name == "fig11":
             sweeps.append(replace(sp, base={**sp.base, "omega1": rpm * RPM}))
             if rpm != prior:
-                sweeps.append(replace(sp, name="fig11-prior", base={**sp.base, "omega1": prior * RPM}))
+                sweeps.append(replace(sp, name="fig11-prior", base={**sp.base, "omega1": prior * RPM},
+                                      values=quick["fig11"]))
                 extra["fig11-prior"] = f"Fig. 11 at {prior:g} r/min (the prior)"
         else:
             sweeps.append(sp)
