@@ -225,6 +225,17 @@ def summary(f: dict) -> str:
         tail = (f", {len(ok)} without breaking a holding claim ({', '.join(ok[:6])})" if ok
                 else (", each breaking a holding claim" if n else ""))
         parts.append(f"{k}: {n} changes flip it{tail}.")
+    parts.append("(Holding claims re-checked: the operating points'; the sweeps' are not rerun per change.)")
+    best: dict[str, list] = {}
+    for k, c in f["claims"].items():
+        for x in c.get("flips", []):
+            if not x.get("breaks") and x.get("confirmed", True):
+                best.setdefault(x["change"], []).append(k)
+    if best:
+        top = max(len(v) for v in best.values())
+        parts.append(f"Most differing claims flipped by one change without breaking a holding "
+                     f"operating-point claim: {top}, by " + "; ".join(
+                         f"{ch} ({', '.join(v)})" for ch, v in best.items() if len(v) == top) + ".")
     if "printed_breaks" in f:
         parts.append("Printed equations: reproduce " + (", ".join(f["printed_flips"]) or "none")
                      + " of the differing; break " + (", ".join(f["printed_breaks"]) or "none")

@@ -203,8 +203,14 @@ def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = Tr
 
 def load_forensics(out: Path) -> dict | None:
     """``out/forensics.json`` of ``gearbox-cosim forensics --run out``, if there is one."""
+    from .forensics import summary
+
     path = Path(out) / "forensics.json"
-    return json.loads(path.read_text(encoding="utf-8")) if path.exists() else None
+    if not path.exists():
+        return None
+    f = json.loads(path.read_text(encoding="utf-8"))
+    f["summary"] = summary(f)
+    return f
 
 
 def report_only(out: Path) -> int:
