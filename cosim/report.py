@@ -217,6 +217,13 @@ def render(context: dict) -> str:
     return env.get_template(TEMPLATE).render(**context)
 
 
+def _label(a, v) -> str:
+    """A chosen value's label; values read back from scans.json are strings."""
+    if isinstance(v, str) and isinstance(a.prior, float):
+        v = float(v)
+    return a.label(v)
+
+
 def _b64(png: bytes) -> str:
     return base64.b64encode(png).decode()
 
@@ -235,7 +242,11 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
     out = Path(out)
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
-    choice = scan.choice if scan is not None else {}
+    saved = {}
+    if scan is None and (out / "scans.json").exists():  # a report rebuilt from an earlier run's data
+        saved = json.loads((out / "scans.json").read_text(encoding="utf-8"))
+    choice = scan.choice if scan is not None else saved.get("choices", {})
+    how = scan.how if scan is not None else saved.get("how", {})
     d = Data(cases, sweeps, spectrum_signal=choice.get("spectrum_signal", "x1"),
              waterfall_signal=choice.get("waterfall_signal", "x1"))
     rows = cl.evaluate(d)
@@ -260,13 +271,13 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
         "counts": cl.counts(rows),
         "verdicts": VERDICTS,
         "assumptions": [
-            {"a": a, "chosen": a.label(choice[a.name]) if a.name in choice else a.label(a.prior),
-             "how": scan.how.get(a.name, "not scanned") if scan is not None else "not scanned",
+            {"a": a, "chosen": _label(a, choice[a.name]) if a.name in choice else a.label(a.prior),
+             "how": how.get(a.name, "not scanned"),
              "wall": scan.wall.get(a.name) if scan is not None else None,
              "points": scan.points.get(a.name) if scan is not None else None}
             for a in ASSUMPTIONS
         ],
-        "scan_table": sc.table(scan) if scan is not None else [],
+        "scan_table": sc.table(scan) if scan is not None else saved.get("scans", []),
         "scan_png": _b64(scan_png) if scan_png else None,
         "beside": beside,
         "forensics": forensics,
