@@ -180,13 +180,14 @@ EVIDENCE = {"fig7a-peak": fig7_peak_evidence, "fig3a": twist_evidence, "fig7a-ju
             "fig15b": ranges_evidence("fig15"), "fig15-impacts": no_impact_evidence}
 
 
-def cause(row, d: Data, scan=None, forensics: dict | None = None) -> str:
-    """The cause text of one row (empty for a reproduced claim)."""
+def cause(row, d: Data, scan=None, forensics: dict | None = None, beside: list | None = None) -> str:
+    """The cause text of one row (empty for a reproduced claim); ``beside``: the claim's rows on
+    the studies run at an assumption's other value ({"label", "row"})."""
     if row.verdict == REPRODUCED:
         return ""
     cid = row.claim.id
     flips, margins = from_scans(cid, scan)
-    parts = []
+    parts = [f"{b['label']}: {b['row'].verdict} ({b['row'].outcome.measured})." for b in beside or []]
     if flips:
         parts.append("Scans: " + flips + ".")
     elif margins:
@@ -197,8 +198,8 @@ def cause(row, d: Data, scan=None, forensics: dict | None = None) -> str:
     else:
         m = row.outcome.margin
         if row.outcome.quantity and not math.isnan(m):
-            parts.append(f"{row.outcome.quantity} = {_fmt(m)} (1 meets the paper's words); "
-                         "no open condition of this claim is scanned.")
+            parts.append(f"{row.outcome.quantity} = {_fmt(m)} (1 meets the paper's words)"
+                         + ("." if beside else "; no scan of its open conditions in this run."))
     fx = from_forensics(cid, forensics)
     if fx:
         parts.append("Forensics: " + fx + ".")

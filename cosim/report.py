@@ -249,9 +249,14 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
     how = scan.how if scan is not None else saved.get("how", {})
     d = Data(cases, sweeps, spectrum_signal=choice.get("spectrum_signal", "x1"),
              waterfall_signal=choice.get("waterfall_signal", "x1"))
+    beside = []
+    for label, sw in (extra_sweeps or {}).items():
+        d2 = Data(cases, sw, spectrum_signal=d.spectrum_signal, waterfall_signal=d.waterfall_signal)
+        beside += [{"label": label, "row": r} for r in cl.evaluate(d2) if r.claim.study.startswith("sweep:")
+                   and sw[r.claim.study[6:]] is not sweeps.get(r.claim.study[6:])]
     rows = cl.evaluate(d)
     for r in rows:
-        r.cause = causes.cause(r, d, scan, forensics)
+        r.cause = causes.cause(r, d, scan, forensics, [b for b in beside if b["row"].claim.id == r.claim.id])
     rows.sort(key=lambda r: r.claim.section)
     figs = {**case_figures(cases), **sweep_figures(sweeps)}
     for k, png in figs.items():
@@ -259,10 +264,6 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
     scan_png = None
     if scan is not None and scan.held:
         scan_png = sc.scan_figure(scan, figdir / "assumption_scans.png").read_bytes()
-    beside = []
-    for label, sw in (extra_sweeps or {}).items():
-        d2 = Data(cases, sw, spectrum_signal=d.spectrum_signal, waterfall_signal=d.waterfall_signal)
-        beside += [{"label": label, "row": r} for r in cl.evaluate(d2) if r.claim.study.startswith("sweep:")]
     ctx = {
         "meta": meta,
         "cs": meta.get("case_settings", {}),

@@ -225,7 +225,8 @@ def report_only(out: Path) -> int:
     for p in sorted(data.glob("sweep_*.nc")):
         ds = xr.load_dataset(p)
         (extra if ds.attrs["figure"].endswith("-prior") else sweeps)[ds.attrs["figure"]] = ds
-    beside = {f"{k} (the prior)": {**sweeps, k[: -len("-prior")]: ds} for k, ds in extra.items()}
+    beside = {f"Fig. {k[3:-6]} at {ds.attrs.get('param.omega1', 0.0) / RPM:g} r/min (the prior)":
+              {**sweeps, k[: -len("-prior")]: ds} for k, ds in extra.items()}
     meta = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
     path = write_report(cases, sweeps, meta, out, extra_sweeps=beside, forensics=load_forensics(out))
     print(f"report: {path}")
