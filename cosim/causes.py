@@ -75,6 +75,36 @@ def from_forensics(cid: str, forensics: dict | None) -> str:
     return "; ".join(parts)
 
 
+def forensics_summary(f: dict) -> str:
+    """One paragraph of what :mod:`cosim.forensics` found (the report prints it)."""
+    parts = [f"{f['variants']} Table-1 changes tried on the operating points through the library "
+             f"(the FMU's integrator); {len(f.get('diverged', []))} diverged."]
+    for k, c in f["claims"].items():
+        if "tried" not in c:
+            continue
+        ok = [x["change"] for x in c.get("flips", []) if not x.get("breaks")]
+        n = len(c.get("flips", []))
+        tail = (f", {len(ok)} without breaking a holding claim ({', '.join(ok[:6])})" if ok
+                else (", each breaking a holding claim" if n else ""))
+        parts.append(f"{k}: {n} changes flip it{tail}.")
+    parts.append("(Holding claims re-checked: the operating points'; the sweeps' are not rerun per change.)")
+    best: dict[str, list] = {}
+    for k, c in f["claims"].items():
+        for x in c.get("flips", []):
+            if not x.get("breaks") and x.get("confirmed", True):
+                best.setdefault(x["change"], []).append(k)
+    if best:
+        top = max(len(v) for v in best.values())
+        parts.append(f"Most differing claims flipped by one change without breaking a holding "
+                     f"operating-point claim: {top}, by " + "; ".join(
+                         f"{ch} ({', '.join(v)})" for ch, v in best.items() if len(v) == top) + ".")
+    if "printed_breaks" in f:
+        parts.append("Printed equations: reproduce " + (", ".join(f["printed_flips"]) or "none")
+                     + " of the differing; break " + (", ".join(f["printed_breaks"]) or "none")
+                     + " of the holding operating-point claims.")
+    return " ".join(parts)
+
+
 def fig7_peak_evidence(d: Data) -> str:
     """f_m amplitude peak against ω per signal, the linear response and the mesh modes."""
     from gearbox_fmu.modes import mesh_modes, mesh_response

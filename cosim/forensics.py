@@ -28,6 +28,7 @@ import numpy as np
 from gearbox_fmu.parameters import Parameters
 
 from . import claims as cl
+from .causes import forensics_summary as summary
 from .checks import REPRODUCED, Data
 from .studies import DEFAULT_FMU, Settings
 
@@ -211,36 +212,6 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
     out["wall_s"] = time.perf_counter() - t0
     out["summary"] = summary(out)
     return out
-
-
-def summary(f: dict) -> str:
-    """One paragraph of what the forensics found (the report prints it)."""
-    parts = [f"{f['variants']} Table-1 changes tried on the operating points through the library "
-             f"(the FMU's integrator); {len(f.get('diverged', []))} diverged."]
-    for k, c in f["claims"].items():
-        if "tried" not in c:
-            continue
-        ok = [x["change"] for x in c.get("flips", []) if not x.get("breaks")]
-        n = len(c.get("flips", []))
-        tail = (f", {len(ok)} without breaking a holding claim ({', '.join(ok[:6])})" if ok
-                else (", each breaking a holding claim" if n else ""))
-        parts.append(f"{k}: {n} changes flip it{tail}.")
-    parts.append("(Holding claims re-checked: the operating points'; the sweeps' are not rerun per change.)")
-    best: dict[str, list] = {}
-    for k, c in f["claims"].items():
-        for x in c.get("flips", []):
-            if not x.get("breaks") and x.get("confirmed", True):
-                best.setdefault(x["change"], []).append(k)
-    if best:
-        top = max(len(v) for v in best.values())
-        parts.append(f"Most differing claims flipped by one change without breaking a holding "
-                     f"operating-point claim: {top}, by " + "; ".join(
-                         f"{ch} ({', '.join(v)})" for ch, v in best.items() if len(v) == top) + ".")
-    if "printed_breaks" in f:
-        parts.append("Printed equations: reproduce " + (", ".join(f["printed_flips"]) or "none")
-                     + " of the differing; break " + (", ".join(f["printed_breaks"]) or "none")
-                     + " of the holding operating-point claims.")
-    return " ".join(parts)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

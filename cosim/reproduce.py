@@ -203,13 +203,13 @@ def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = Tr
 
 def load_forensics(out: Path) -> dict | None:
     """``out/forensics.json`` of ``gearbox-cosim forensics --run out``, if there is one."""
-    from .forensics import summary
+    from .causes import forensics_summary
 
     path = Path(out) / "forensics.json"
     if not path.exists():
         return None
     f = json.loads(path.read_text(encoding="utf-8"))
-    f["summary"] = summary(f)
+    f["summary"] = forensics_summary(f)
     return f
 
 
