@@ -169,11 +169,14 @@ def jump_evidence(d: Data) -> str:
     diff = mu != md
     r = np.fmax(up, down) / np.fmin(up, down)
     per = np.array([periodic(a) and periodic(b) for a, b in zip(mu, md, strict=True)])
-    r_per = float(np.nanmax(r[per])) if per.any() else float("nan")
+    band = per & (w >= 165 - 1e-9) & (w <= 330 + 1e-9)
+    r_in = float(np.nanmax(r[band])) if band.any() else float("nan")
+    out = per & ~band & (r >= 1.5)
     return (f"the branches' classes differ at {int(diff.sum())} of {len(w)} speeds "
             f"({', '.join(f'{x:g}' for x in w[diff][:8])}{' …' if diff.sum() > 8 else ''}); where both are "
-            f"periodic the f_m amplitudes agree within a ratio {r_per:.2f} (the same periodic orbit on "
-            "both branches)")
+            f"periodic in 165-330 rad/s their f_m amplitudes differ by a ratio ≤ {r_in:.2f}"
+            + (f"; outside that range by ≥ 1.5 at {', '.join(f'{x:g}' for x in w[out])} rad/s" if out.any()
+               else ""))
 
 
 def ranges_evidence(key: str):
