@@ -237,7 +237,8 @@ def parser() -> tuple[argparse.ArgumentParser, dict]:
     sub = ap.add_subparsers(dest="command", required=True)
     add_run_parser(sub)
     extra = {}
-    commands = (("reproduce", "cosim.reproduce"), ("sweep", "cosim.sweep"), ("orbits", "cosim.orbits"))
+    commands = (("reproduce", "cosim.reproduce"), ("sweep", "cosim.sweep"), ("orbits", "cosim.orbits"),
+                ("forensics", "cosim.forensics"))
     for cmd, mod_name in commands:
         mod = _optional(mod_name)
         if isinstance(mod, Exception):

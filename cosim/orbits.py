@@ -36,11 +36,7 @@ def sweep_dataset(sweep):
     (from :func:`cosim.sweep.sweep`) or its Dataset, the continuation axis renamed ``value``."""
     from .sweep_result import SweepResult
 
-    ds = sweep.ds if isinstance(sweep, SweepResult) else sweep
-    if "value" not in ds.dims:
-        (axis,) = [d for d in ds["status"].dims if d != "branch"]
-        ds = ds.rename({axis: "value"})
-    return ds
+    return (sweep if isinstance(sweep, SweepResult) else SweepResult(sweep)).along()
 
 
 def seeds_from_sweep(ds, n: int = 1) -> list[tuple[float, np.ndarray]]:

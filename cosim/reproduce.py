@@ -17,14 +17,15 @@ import os
 import platform
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import xarray as xr
 
 from gearbox_fmu.parameters import RPM, Parameters
 
-from .studies import DEFAULT_FMU, STATE_NAMES, WINDOW_VARS, PointResult, Settings, classify, run_case
+from .points import case_dataset
+from .studies import DEFAULT_FMU, Settings, classify, run_case
 from .sweep_result import SweepResult
 
 
@@ -149,32 +150,6 @@ def tiny_plan(backend: str = "fmu", workers: int = 2) -> Plan:
     return Plan("tiny", cases, sweeps, cs, ss, workers=workers)
 
 
-def case_dataset(name: str, r: PointResult, cls: dict, st: Settings) -> xr.Dataset:
-    """One operating point as a Dataset: window signals and states, Poincaré samples, classes."""
-    from .studies import POINCARE_VARS, UNITS
-
-    dv = {n: ("time", r.w[n], {"units": UNITS.get(n, "1")}) for n in WINDOW_VARS}
-    dv["states"] = (("time", "state"), r.Yw)
-    dv["poincare"] = (("tP", "var"), r.P)
-    attrs = {
-        "case": name,
-        "wall_time_s": r.wall,
-        **{f"param.{k}": v for k, v in r.params.as_dict().items()},
-        **{f"settings.{k}": v for k, v in st.as_dict().items()},
-        **{f"class.{k}": (v if isinstance(v, str) else float(v)) for k, v in cls.items()},
-    }
-    return xr.Dataset(
-        dv,
-        coords={
-            "time": ("time", r.t, {"units": "s"}),
-            "tP": ("tP", r.tP, {"units": "s"}),
-            "var": list(POINCARE_VARS),
-            "state": list(STATE_NAMES),
-        },
-        attrs=attrs,
-    )
-
-
 def run_case_task(task: tuple, emit) -> None:
     """One operating point in a worker (its runner reused): emits (name, Dataset)."""
     from .sweep_tasks import runner
@@ -241,6 +216,18 @@ def run_plan(plan: Plan, out: Path, fmu: Path = DEFAULT_FMU, progress: bool = Tr
     return {"cases": cases, "sweeps": sweeps, "timings": timings}
 
 
+def load_forensics(out: Path) -> dict | None:
+    """``out/forensics.json`` of ``gearbox-cosim forensics --run out``, if there is one."""
+    from .causes import forensics_summary
+
+    path = Path(out) / "forensics.json"
+    if not path.exists():
+        return None
+    f = json.loads(path.read_text(encoding="utf-8"))
+    f["summary"] = forensics_summary(f)
+    return f
+
+
 def report_only(out: Path) -> int:
     """Rebuild ``out/report.html`` from ``out/data/*.nc`` and ``out/run.json``."""
     from .report import write_report
@@ -249,12 +236,15 @@ def report_only(out: Path) -> int:
     if not data.is_dir():
         raise SystemExit(f"{data}: no data of an earlier run")
     cases = {p.stem[5:]: xr.load_dataset(p) for p in sorted(data.glob("case_*.nc"))}
-    sweeps = {}
+    sweeps, extra = {}, {}
     for p in sorted(data.glob("sweep_*.nc")):
-        res = SweepResult.load(p)
-        sweeps[res.ds.attrs["figure"]] = res
+        ds = SweepResult.load(p).along()
+        (extra if ds.attrs["figure"].endswith("-prior") else sweeps)[ds.attrs["figure"]] = ds
+    beside = {f"Fig. {k[3:-6]} at {ds.attrs.get('param.omega1', 0.0) / RPM:g} r/min (the prior)":
+              {**sweeps, k[: -len("-prior")]: ds} for k, ds in extra.items()}
     meta = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-    print(f"report: {write_report(cases, sweeps, meta, out)}")
+    path = write_report(cases, sweeps, meta, out, extra_sweeps=beside, forensics=load_forensics(out))
+    print(f"report: {path}")
     return 0
 
 
@@ -288,7 +278,30 @@ def _add_args(ap: argparse.ArgumentParser) -> None:
         action="store_true",
         help="rebuild the report from the data of an earlier run in --out (no simulation)",
     )
+    ap.add_argument(
+        "--no-scans",
+        action="store_true",
+        help="skip the assumption scans (the studies at the priors; causes without scans)",
+    )
     ap.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)  # the end-to-end test
+
+
+def scanned_plan(plan: Plan, rpm: float, prior: float) -> tuple[Plan, dict[str, str]]:
+    """The plan's sweeps with the e_r study (Fig. 11) at ``rpm``, its operating points left to the
+    scans; plus the Fig. 11 sweep at the ``prior`` speed beside it, on the quick plan's grid
+    (name -> label)."""
+    sweeps, extra = [], {}
+    quick = {sp.name: sp.values for sp in make_plan(True).sweeps}
+    for sp in plan.sweeps:
+        if sp.name == "fig11":
+            sweeps.append(replace(sp, base={**sp.base, "omega1": rpm * RPM}))
+            if rpm != prior:
+                sweeps.append(replace(sp, name="fig11-prior", base={**sp.base, "omega1": prior * RPM},
+                                      values=quick["fig11"]))
+                extra["fig11-prior"] = f"Fig. 11 at {prior:g} r/min (the prior)"
+        else:
+            sweeps.append(sp)
+    return replace(plan, cases={}, sweeps=tuple(sweeps)), extra
 
 
 def main(args: argparse.Namespace) -> int:
@@ -308,7 +321,30 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    scan, extra = None, {}
+    if not (args.tiny or getattr(args, "no_scans", False)):
+        from . import scans
+        from .assumptions import BY_NAME
+        from .executor import Executor
+        from .store import write_netcdf
+        from .sweep_tasks import close_runner
+
+        with Executor(plan.workers if plan.workers > 1 else 0) as pool:
+            scan, cases = scans.scan_cases(plan, pool, Path(args.fmu),
+                                           scan_settings=make_plan(True, args.backend).case_settings)
+        close_runner()
+        for name, ds in cases.items():
+            write_netcdf(ds, out / "data" / f"case_{name}.nc")
+        plan, extra = scanned_plan(plan, scan.choice["er_speed"], BY_NAME["er_speed"].prior)
     res = run_plan(plan, out, Path(args.fmu))
+    if scan is not None:
+        res["timings"] = {"assumption scans": sum(set(scan.wall.values())), **res["timings"]}
+        res["cases"] = cases
+    along = {k: v.along() for k, v in res["sweeps"].items()}  # the report reads (branch, value)
+    sweeps = {k: v for k, v in along.items() if k not in extra}
+    beside = {label: {**sweeps, "fig11": along[k]} for k, label in extra.items()}
+    if scan is not None:
+        scans.scan_signals(scan, res["cases"], sweeps)
     meta = {
         "mode": plan.mode,
         "backend": args.backend,
@@ -320,9 +356,12 @@ def main(args: argparse.Namespace) -> int:
         "sweep_settings": plan.sweep_settings.as_dict(),
         "n_chunks": plan.n_chunks,
         "timings": res["timings"],
+        "choices": {} if scan is None else {k: str(v) for k, v in scan.choice.items()},
     }
-    path = write_report(res["cases"], res["sweeps"], meta, out)
-    meta["timings"]["report"] = time.perf_counter() - t0 - res["timings"]["total"]
+    path = write_report(res["cases"], sweeps, meta, out, scan=scan, extra_sweeps=beside,
+                        forensics=load_forensics(out))
+    meta["timings"]["report"] = time.perf_counter() - t0 - sum(
+        v for k, v in res["timings"].items() if k in ("total", "assumption scans"))
     meta["wall_time_s"] = time.perf_counter() - t0
     (out / "run.json").write_text(json.dumps(meta, indent=2))
     print(f"report: {path}  ({meta['wall_time_s']:.0f} s, {plan.mode} mode, {args.backend})")

@@ -61,6 +61,12 @@ class SweepResult:
     def branch(self, branch: str) -> xr.Dataset:
         return self.ds.sel(branch=branch) if "branch" in self.ds.dims else self.ds
 
+    def along(self) -> xr.Dataset:
+        """The Dataset with its continued (or only) axis named ``value``: the (branch, value) form
+        the claims, causes and orbit tools read whatever the parameter."""
+        name = self.control or self.axes[0]
+        return self.ds if name == "value" else self.ds.rename({name: "value"})
+
     def _label(self, name: str | None, unit: str | None, factor: float | None) -> tuple[str, str, float]:
         c = self.control or self.axes[0]
         _, u, f = CONTROLS.get(c, (c, self.ds[c].attrs.get("units", "1"), 1.0))
