@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gearbox_fmu import Parameters
-from gearbox_fmu.integrate import solve
+from gearbox_fmu import Parameters, solve
 from gearbox_fmu.model import ETA1, Fm, delta, derivative, equations, pack
 
 
