@@ -234,6 +234,8 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
 
     ``scan``: a :class:`cosim.scans.ScanResult` (its choices set the signals read);
     ``extra_sweeps``: sweeps at the assumptions' other values, shown beside the primary ones.
+    The orbit branches of ``out/orbits.nc`` (``gearbox-cosim orbits --out <run>/orbits.nc``), when
+    present, get their section, drawn over the Fig. 7 sweep.
     """
     from . import causes
     from . import scans as sc
@@ -264,7 +266,13 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
     scan_png = None
     if scan is not None and scan.held:
         scan_png = sc.scan_figure(scan, figdir / "assumption_scans.png").read_bytes()
+    orbits_html = None
+    if (out / "orbits.nc").exists():
+        from . import orbits
+
+        orbits_html = orbits.report_section(orbits.load(out / "orbits.nc"), sweep=sweeps.get("fig7"))
     ctx = {
+        "orbits": orbits_html,
         "meta": meta,
         "cs": meta.get("case_settings", {}),
         "ss": meta.get("sweep_settings", {}),

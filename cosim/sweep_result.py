@@ -64,8 +64,9 @@ class SweepResult:
     def along(self) -> xr.Dataset:
         """The Dataset with its continued (or only) axis named ``value``: the (branch, value) form
         the claims, causes and orbit tools read whatever the parameter."""
-        name = self.control or self.axes[0]
-        return self.ds if name == "value" else self.ds.rename({name: "value"})
+        if "value" in self.ds.dims:  # already in that form
+            return self.ds
+        return self.ds.rename({self.control or self.axes[0]: "value"})
 
     def _label(self, name: str | None, unit: str | None, factor: float | None) -> tuple[str, str, float]:
         c = self.control or self.axes[0]

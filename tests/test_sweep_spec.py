@@ -29,3 +29,17 @@ def test_digest_follows_the_fmu_build(fmu_path, tmp_path):
     assert SweepSpec(axes, fmu=str(a)).digest() != SweepSpec(axes, fmu=str(b)).digest()
     assert SweepSpec(axes, fmu=str(a)).digest() == SweepSpec(axes, fmu=str(a)).digest()
     assert fmu_guid(tmp_path / "missing.fmu") == ""
+
+
+def test_along_names_the_continued_axis_value_once():
+    import numpy as np
+    import xarray as xr
+
+    from cosim.sweep_result import SweepResult
+
+    ds = xr.Dataset({"status": (("branch", "omega1"), np.full((2, 3), "ok"))},
+                    coords={"branch": ["up", "down"], "omega1": [1.0, 2.0, 3.0]},
+                    attrs={"continuation": "omega1"})
+    a = SweepResult(ds).along()
+    assert a["status"].dims == ("branch", "value") and list(a["value"].values) == [1.0, 2.0, 3.0]
+    assert SweepResult(a).along() is a  # already along its axis
