@@ -421,7 +421,9 @@ def main(args: argparse.Namespace) -> int:
     from .plots import save_png
 
     save_png(plot(branches, sweep, unit=args.unit), fig)
+    section = Path(args.out).with_suffix(".html")  # the report's section (cosim.report reads it)
+    section.write_text(report_section(branches, sweep, unit=args.unit), encoding="utf-8")
     for b in branches:
         print(b.summary())
-    print(f"wrote {out} and {fig}")
+    print(f"wrote {out}, {fig} and {section}")
     return 0 if any(len(b) for b in branches) else 1

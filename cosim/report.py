@@ -234,8 +234,8 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
 
     ``scan``: a :class:`cosim.scans.ScanResult` (its choices set the signals read);
     ``extra_sweeps``: sweeps at the assumptions' other values, shown beside the primary ones.
-    The orbit branches of ``out/orbits.nc`` (``gearbox-cosim orbits --out <run>/orbits.nc``), when
-    present, get their section, drawn over the Fig. 7 sweep.
+    The orbit section ``out/orbits.html`` (written beside ``orbits.nc`` by ``gearbox-cosim orbits
+    --out <run>/orbits.nc``), when present, is included.
     """
     from . import causes
     from . import scans as sc
@@ -266,11 +266,8 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
     scan_png = None
     if scan is not None and scan.held:
         scan_png = sc.scan_figure(scan, figdir / "assumption_scans.png").read_bytes()
-    orbits_html = None
-    if (out / "orbits.nc").exists():
-        from . import orbits
-
-        orbits_html = orbits.report_section(orbits.load(out / "orbits.nc"), sweep=sweeps.get("fig7"))
+    orbits_file = out / "orbits.html"  # gearbox-cosim orbits' section, when run into this folder
+    orbits_html = orbits_file.read_text(encoding="utf-8") if orbits_file.exists() else None
     ctx = {
         "orbits": orbits_html,
         "meta": meta,
