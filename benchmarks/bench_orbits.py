@@ -27,7 +27,7 @@ def main() -> None:
 
     from cosim.orbit_fmu import PeriodMapFMU
     from cosim.orbits import compute, fig7_sweep, seeds_from_sweep
-    from cosim.shooting import PeriodMap, shoot, transient_guess
+    from cosim.shooting import ShootingMap, shoot, transient_guess
     from gearbox_fmu.parameters import Parameters
     from gearbox_fmu.variational import monodromy
 
@@ -47,7 +47,7 @@ def main() -> None:
     # (1) one orbit's multipliers
     p = Parameters(omega1=300.0)
     fm = PeriodMapFMU(FMU)
-    pm = PeriodMap(fm)
+    pm = ShootingMap(fm)
     orbit = shoot(pm, p, transient_guess(pm, p, 1.0), 1)
     monodromy(p, orbit.y0, 1)  # compile (cached)
     reps = 5

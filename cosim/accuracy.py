@@ -125,7 +125,7 @@ def poincare_error(ref: Reference, tP: np.ndarray, yP: np.ndarray) -> float:
 
 
 @dataclass
-class Row:
+class AccuracyRow:
     rpm: float
     inputs: str
     order: str
@@ -144,13 +144,13 @@ def accuracy_table(
     order: str = "gauss-seidel",
     fmu: str | Path = GEARBOX_FMU,
     cases: dict | None = None,
-) -> list[Row]:
+) -> list[AccuracyRow]:
     """Error of the co-simulated Poincaré points against the reference, per step and input mode.
 
     ``n_per_T``: communication steps per forcing period T (H = T / n); for 5000 r/min the same
     numbers divided by 10 are used (T is ten times shorter), floored at 12.
     """
-    rows: list[Row] = []
+    rows: list[AccuracyRow] = []
     cases = cases or CASES
     for rpm in rpms:
         case = cases.get(rpm) or Case(float(rpm), 8 * 60.0 / rpm, 4 * 60.0 / rpm)
@@ -169,7 +169,7 @@ def accuracy_table(
                     else math.nan
                 )
                 rows.append(
-                    Row(
+                    AccuracyRow(
                         float(rpm),
                         mode,
                         order,
@@ -185,7 +185,7 @@ def accuracy_table(
     return rows
 
 
-def format_table(rows: Sequence[Row]) -> str:
+def format_table(rows: Sequence[AccuracyRow]) -> str:
     out = [
         f"{'r/min':>6} {'inputs':>8} {'order':>12} {'N/T':>5} {'H [s]':>10} {'rel. error':>11} "
         f"{'obs. order':>10} {'master µs/step':>14} {'FMU µs/step':>11}"
@@ -198,14 +198,14 @@ def format_table(rows: Sequence[Row]) -> str:
     return "\n".join(out)
 
 
-def rows_as_dicts(rows: Sequence[Row]) -> list[dict]:
+def rows_as_dicts(rows: Sequence[AccuracyRow]) -> list[dict]:
     return [asdict(r) for r in rows]
 
 
 __all__ = [
     "CASES",
     "Case",
-    "Row",
+    "AccuracyRow",
     "accuracy_table",
     "add_harmonic_gearbox",
     "cosim_poincare",

@@ -42,8 +42,8 @@ from .shooting import (
     RESIDUALS,
     UNKNOWNS,
     Orbit,
-    PeriodMap,
     ShootingError,
+    ShootingMap,
     floquet,
     shooting_jacobian,
     summarise,
@@ -52,7 +52,7 @@ from .shooting import (
 
 
 @dataclass
-class Settings:
+class ContinuationSettings:
     """Step control and tolerances of a continuation (arclength in backlash units)."""
 
     h0: float = 0.5
@@ -86,13 +86,13 @@ class Continuation:
 
     def __init__(
         self,
-        pm: PeriodMap,
+        pm: ShootingMap,
         base: Parameters,
         param: str,
         lo: float,
         hi: float,
         n: int = 1,
-        settings: Settings | None = None,
+        settings: ContinuationSettings | None = None,
         progress: bool = False,
     ) -> None:
         info(param)  # KeyError for an unknown name
@@ -106,7 +106,7 @@ class Continuation:
             float(hi),
             int(n),
         )
-        self.st = settings or Settings()
+        self.st = settings or ContinuationSettings()
         self.sigma = self.st.lam_scale or 0.01 * (hi - lo)
         self.unit = info(param)["unit"]
         self.progress = progress

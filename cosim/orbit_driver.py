@@ -14,10 +14,10 @@ import numpy as np
 
 from gearbox_fmu.parameters import Parameters
 
-from .continuation import Continuation, Point, Settings
+from .continuation import Continuation, ContinuationSettings, Point
 from .orbit_branch import Branch, Event
 from .orbit_fmu import OrbitFMUError
-from .shooting import UNKNOWNS, PeriodMap, ShootingError, shoot, transient_guess
+from .shooting import UNKNOWNS, ShootingError, ShootingMap, shoot, transient_guess
 
 
 def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continuation, Point]:
@@ -55,7 +55,7 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
 
 
 def follow(
-    pm: PeriodMap,
+    pm: ShootingMap,
     base: Parameters,
     param: str,
     lo: float,
@@ -65,7 +65,7 @@ def follow(
     seeds: list[tuple[float, np.ndarray | None]] | None = None,
     t_transient: float = 2.0,
     gap: float | None = None,
-    settings: Settings | None = None,
+    settings: ContinuationSettings | None = None,
     progress: bool = False,
     switch_pd: bool = False,
 ) -> list[Branch]:

@@ -98,7 +98,7 @@ def compute(
     doublings when ``switch_pd``."""
     from .orbit_driver import follow
     from .orbit_fmu import PeriodMapFMU
-    from .shooting import PeriodMap
+    from .shooting import ShootingMap
 
     base = Parameters() if base is None else base
     seeds = seeds_from_sweep(sweep, n) if sweep is not None else None
@@ -106,7 +106,7 @@ def compute(
         seeds = [s for s in seeds if lo <= s[0] <= hi] or None
     t0 = time.perf_counter()
     fm = PeriodMapFMU(fmu)
-    pm = PeriodMap(fm, workers=workers)
+    pm = ShootingMap(fm, workers=workers)
     try:
         out = follow(
             pm,
@@ -398,7 +398,7 @@ def main(args: argparse.Namespace) -> int:
             import xarray as xr
 
             sweep = xr.load_dataset(args.sweep)
-        from .continuation import Settings
+        from .continuation import ContinuationSettings
 
         branches = compute(
             args.param,
@@ -411,7 +411,7 @@ def main(args: argparse.Namespace) -> int:
             switch_pd=not args.no_switch,
             workers=args.workers,
             progress=not args.no_progress,
-            settings=Settings(lam_scale=args.lam_scale),
+            settings=ContinuationSettings(lam_scale=args.lam_scale),
         )
     except (ValueError, KeyError, FileNotFoundError) as exc:
         print(f"gearbox-cosim orbits: error: {exc}", file=sys.stderr)

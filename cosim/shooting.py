@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gearbox_fmu.parameters import Parameters
+from gearbox_fmu.period import rigid_vectors
 
 from .analysis.gearbox import state_scales
 
@@ -65,16 +66,12 @@ class RigidSplit:
 
         p = self.p
         S = state_scales(p) if self.scales is None else np.asarray(self.scales, float)
-        n = p.rb1 / p.rb2
         J = np.array([p.Jd, p.J1 + p.m1 * p.rho1**2, p.J2 + p.m2 * p.rho2**2, p.Jg])
         ang = [0, 3, 6, 7]
-        r = np.array([1.0, 1.0, n, n])
-        Rq = np.zeros(16)
-        Rv = np.zeros(16)
+        Rq, Rv = rigid_vectors(p)  # the free rotation in angle and in rate (the library's)
+        r = Rq[ang]
         wq = np.zeros(16)
         wv = np.zeros(16)
-        Rq[ang] = r
-        Rv[[i + 8 for i in ang]] = r
         w = J * r / ((J * r) @ r)  # ψ = w · (θd, θ1, θ2, θg): exact for a rigid-body motion
         wq[ang] = w
         wv[[i + 8 for i in ang]] = w
@@ -159,7 +156,7 @@ class Orbit:
     jacobian: np.ndarray | None = None  # dG/d(unknowns) (15 × 15) at the solution, if computed
 
 
-class PeriodMap:
+class ShootingMap:
     """The n-period map in split coordinates, through an FMU period map (or any object with the
     same ``run(p, y0, n)``), with finite-difference monodromy."""
 
@@ -233,7 +230,7 @@ def shooting_jacobian(Mz: np.ndarray) -> np.ndarray:
     return (Mz - np.eye(16))[np.ix_(RESIDUALS, UNKNOWNS)]
 
 
-def residual(pm: PeriodMap, p: Parameters, z0: np.ndarray, n: int) -> tuple[np.ndarray, dict, np.ndarray]:
+def residual(pm: ShootingMap, p: Parameters, z0: np.ndarray, n: int) -> tuple[np.ndarray, dict, np.ndarray]:
     """G(z0) (15), the run's result and z(nT)."""
     sp = pm.split(p)
     r = pm.run(p, sp.y(z0), n)
@@ -242,7 +239,7 @@ def residual(pm: PeriodMap, p: Parameters, z0: np.ndarray, n: int) -> tuple[np.n
 
 
 def shoot(
-    pm: PeriodMap,
+    pm: ShootingMap,
     p: Parameters,
     y_guess: np.ndarray,
     n: int = 1,
@@ -305,7 +302,7 @@ def _orbit(pm, p, n, z, zT, r, g_norm, it, M, J) -> Orbit:
     )
 
 
-def summarise(pm: PeriodMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
+def summarise(pm: ShootingMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
     """Fill the orbit's x1 extremes (and δ extremes) from one sampled FMU run of nT."""
     r = pm.run(orbit.p, orbit.y0, orbit.n, samples=samples_per_T, names=("x1",))
     x1 = np.concatenate([[orbit.y0[1]], r["x1"]])
@@ -315,7 +312,7 @@ def summarise(pm: PeriodMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
 
 
 def transient_guess(
-    pm: PeriodMap, p: Parameters, t_transient: float, y0: np.ndarray | None = None
+    pm: ShootingMap, p: Parameters, t_transient: float, y0: np.ndarray | None = None
 ) -> np.ndarray:
     """A start for shooting: the state after ``t_transient`` (whole periods) from ``y0`` (default the
     spec's equilibrium with the drift-free speed), one FMU run."""

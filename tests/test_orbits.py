@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim.continuation import Continuation, Settings
+from cosim.continuation import Continuation, ContinuationSettings
 from cosim.orbit_branch import load, save
 from cosim.orbit_driver import follow
 from cosim.orbit_fmu import PeriodMapFMU
-from cosim.shooting import PeriodMap, ShootingError, floquet, shoot, transient_guess
+from cosim.shooting import ShootingError, ShootingMap, floquet, shoot, transient_guess
 from gearbox_fmu.model import initial_state, linear_matrices
 from gearbox_fmu.parameters import Parameters
 from gearbox_fmu.variational import jacobian, monodromy
@@ -30,7 +30,7 @@ def fmu(fmu_path):
 @pytest.fixture
 def pm(fmu):
     """A fresh period map (no step count or scales left by another test) over the module's instance."""
-    return PeriodMap(fmu)
+    return ShootingMap(fmu)
 
 
 def _match(a: np.ndarray, b: np.ndarray) -> float:
@@ -47,7 +47,7 @@ def test_linear_limit_multipliers_equal_exp_AT(pm):
     """Contact kept (δ > b throughout), ρ = 0: the multipliers are eig(exp(A T)) of the linearised
     system (spec "Linearised modes"), the free rotation's pair apart, to 1e-6."""
     p = Parameters(omega1=300.0, rho1=0.0, rho2=0.0, er=2e-6, Tdr=0.0, Tgr=0.0)
-    fine = PeriodMap(PeriodMapFMU(pm.fmu.path, h_max=2.5e-6))  # RK4 error of exp(A T) below 1e-7
+    fine = ShootingMap(PeriodMapFMU(pm.fmu.path, h_max=2.5e-6))  # RK4 error of exp(A T) below 1e-7
     try:
         o = shoot(fine, p, initial_state(p), 1, tol=1e-9)
     finally:
@@ -122,7 +122,7 @@ def test_continuation_saves_loads_plots(pm, tmp_path):
     """A short 1T branch: converged points, multipliers, netCDF round trip, figure and report."""
     from cosim.orbits import plot, report_section
 
-    st = Settings(lam_scale=1.0, h0=1.0, h_max=3.0, samples_per_T=64)
+    st = ContinuationSettings(lam_scale=1.0, h0=1.0, h_max=3.0, samples_per_T=64)
     brs = follow(pm, Parameters(), "omega1", 150.0, 156.0, settings=st, t_transient=0.5)
     b = brs[0]
     assert len(b) >= 3 and abs(b.lam[-1] - 156.0) < 1e-9 and b.lam[0] == 150.0
@@ -150,7 +150,7 @@ def test_bad_input_keeps_branch_and_names_point(pm):
         "rho1",
         -2e-6,
         1e-6,
-        settings=Settings(lam_scale=1e-7, h0=1.0, samples_per_T=0),
+        settings=ContinuationSettings(lam_scale=1e-7, h0=1.0, samples_per_T=0),
     )
     b = cont.run(cont.start(o, -1.0))
     assert len(b) >= 2 and min(b.lam) >= 0.0
@@ -228,7 +228,7 @@ def test_monodromy_in_parallel_instances_equals_serial(fmu, pm):
     p = Parameters(omega1=600.0)
     y = transient_guess(pm, p, 0.1)
     z = pm.split(p).z(y)
-    par = PeriodMap(fmu, workers=2)
+    par = ShootingMap(fmu, workers=2)
     try:
         assert np.array_equal(par.monodromy(p, z, 1), pm.monodromy(p, z, 1))
     finally:
