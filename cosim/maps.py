@@ -39,11 +39,14 @@ from .sweep_spec import UNIT_LABELS, SweepSpec, axis_values, si_unit
 FULL_SHAPE = (200, 100)
 QUICK_SHAPE = (24, 12)
 #: the studies' classification settings (the full reproduction's sweeps: 4 s from the equilibrium,
-#: 3 s continued, 100 Poincaré periods, 6-period window at T/160, LLE over 100 periods) with a
-#: transient that ends when settled (cosim.settle): the cap is the studies' fixed transient
+#: 3 s continued, 100 Poincaré periods, 6-period window at T/160, LLE after 20 aligning periods)
+#: with a transient that ends when settled (cosim.settle: within 1e-2 × the attractor's size,
+#: extrapolated to the fitted fixed point when it converges slowly; the cap is the studies' fixed
+#: transient), 16 (at least 8 n) Poincaré periods for a settled nT point, and the LLE along the
+#: recorded Poincaré states (79 periods counted, the neighbour alone integrated)
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
-    settle_tol=1e-2, n_poincare_min=50,
+    settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True,
 )
 
 #: fixed colours of the non-periodic classes

@@ -1,20 +1,33 @@
 """An operating point whose transient ends when its Poincaré sequence has settled (the 2-D maps).
 
-:func:`run_settled` runs the transient in blocks of 24, 48, 96, ... periods (each block one run of
-the FMU from the previous block's end state: its start in one communication step, its last 24
-periods sampled once per period T), and stops as soon as the Poincaré observables
-(:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and shaft twists) of those
-periods repeat with a period n <= 8 within ``Settings.settle_tol`` × the attractor's size
-(each observable's range over the first block's last period, sampled as the classification's
-window; a longer period runs to the cap). The maps use the classification's own ``tol``, 1e-2:
-a slow bearing oscillation of ~0.5 % of the attractor's size decays over hundreds of periods at
-some speeds, so a tighter tolerance rarely settles. The cap is the studies' fixed transient
-(``t_transient`` from the equilibrium, ``t_transient_cont`` when continued). A settled nT point
-then records ``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window
-``max(2, n)`` periods: all of the orbit), enough for the period test (which needs 3 repetitions
-in the last half); a point that did not settle, or whose short record does not confirm the
-period, records the full ``n_poincare`` (chaos and quasi-periodic motion keep the studies'
-count, the 0-1 test and the LLE their input).
+:func:`run_settled` runs the transient in blocks of ``SAMPLED`` periods, each one FMU run from
+the previous block's end state sampled once per period T, and stops as soon as the Poincaré
+observables (:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and shaft twists)
+repeat with a period n <= 8 within ``Settings.settle_tol`` × the attractor's size (each
+observable's range over the first block's last period, sampled as the classification's window).
+
+**Extrapolated transients** (``Settings.extrapolate``). The gearbox's lightly damped modes (the
+648 rad/s torsional mode, τ ≈ 0.95 s; the bearing modes, τ = 0.4 s) make a nearly settled
+sequence converge over hundreds of periods. After the first block that has not settled, the
+linear map of its iterates (stride n = 1, 2, 3: the n-period map of an nT orbit) is fitted on
+the coordinates free of the free rotation (:class:`cosim.shooting.RigidSplit`) and its fixed
+point (:func:`cosim.analysis.extrapolate.extrapolate`) starts the next block, the free rotation
+kept from the last iterate. The jump is tried only when every fitted multiplier lies inside the
+unit circle (a contraction: the iterates converge to a stable orbit), the fit explains the
+iterates (relative residual <= ``FIT_RESIDUAL``) and the fixed point lies within ``MAX_JUMP`` ×
+the attractor's size of the last iterate. It is kept only if the next block, run on the true
+flow from that state, has settled; otherwise (or if that run fails) the point goes back to the
+state before the jump and continues as without extrapolation (blocks doubling: 48, 96, ...
+periods up to the cap), so a jump can only end a transient early, never send the trajectory
+elsewhere. One jump per point.
+
+The cap is the studies' fixed transient (``t_transient`` from the equilibrium,
+``t_transient_cont`` when continued). A settled nT point then records
+``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window ``max(2, n)`` periods:
+all of the orbit), enough for the period test (which needs 3 repetitions in the last half); a
+point that did not settle, or whose short record does not confirm the period, records the full
+``n_poincare`` (chaos and quasi-periodic motion keep the studies' count, the 0-1 test and the
+LLE their input).
 """
 
 from __future__ import annotations
@@ -27,9 +40,15 @@ from gearbox_fmu.parameters import Parameters
 
 from .studies import PointResult, PointRunner, Settings, classify, periods
 
-#: Poincaré samples at the end of every transient block (the settle test: periods n <= 8); the
-#: first block is this long, each next one twice the previous, its start run in one step
+#: Poincaré samples of every transient block (the settle test: periods n <= 8; the fit of an
+#: extrapolation: up to 14 free coordinates); without extrapolation each next block doubles
 SAMPLED = 24
+#: extrapolations per point, the strides tried (the n-period maps), the largest relative
+#: residual of an accepted fit and the largest jump (× the attractor's size, per observable)
+JUMPS = 1
+STRIDES = (1, 2, 3)
+FIT_RESIDUAL = 0.05
+MAX_JUMP = 0.2
 
 
 def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
@@ -48,6 +67,35 @@ def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
     return None
 
 
+def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """The extrapolated fixed point of the Poincaré states ``Y`` (rows: full 16-states one period
+    apart) and its stride n, or None when no stride gives a contracting, well-fitted map whose
+    fixed point lies within ``MAX_JUMP`` × the attractor ``size`` of the last iterate (per
+    observable): a jump corrects a small residual transient, it does not move to another orbit."""
+    from .analysis.extrapolate import extrapolate
+    from .analysis.gearbox import observables
+    from .shooting import RigidSplit
+
+    split = RigidSplit(p)
+    Z = Y @ split.L.T  # 14 free coordinates, then ψ, ψ̇
+    for n in STRIDES:
+        sub = Z[(len(Z) - 1) % n :: n][2 if n == 1 else 0 :]  # stride 1: the first 2 carry fast modes
+        if len(sub) < 6:
+            break
+        try:
+            e = extrapolate(sub[:, :14], rcond=1e-8)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if e.contracting() and e.residual <= FIT_RESIDUAL:
+            z = Z[-1].copy()
+            z[:14] = e.x
+            y = split.y(z)
+            O = observables(p, np.zeros(2), np.vstack([Y[-1], y]))
+            if np.all(np.abs(O[1] - O[0]) <= MAX_JUMP * np.maximum(size, 1e-12)):
+                return y, n
+    return None
+
+
 def run_settled(
     runner: PointRunner, p: Parameters, y0: np.ndarray | None, t_cap: float, st: Settings
 ) -> tuple[PointResult, dict, Settings]:
@@ -55,21 +103,29 @@ def run_settled(
 
     Returns the point, its classes (:func:`cosim.studies.classify`, with the settings of the
     recorded part) with ``n_transient`` (transient periods run), ``n_periods`` (Poincaré periods
-    recorded) and ``settled`` (the period found, -1: none), and those settings.
+    recorded), ``settled`` (the period found, -1: none) and ``jumps`` (extrapolations made), and
+    those settings.
     """
     from .analysis.gearbox import observables
 
     n_cap = periods(p, t_cap, st)[0]
     quiet = dataclasses.replace(st, n_window=1, steps_per_T=1, lle_periods=0, settle_tol=0.0,
                                 n_poincare=SAMPLED, n_poincare_min=2)
-    y, done, block, n = y0, 0, SAMPLED, None
+    y, done, block, n, jumps = y0, 0, SAMPLED, None, 0
+    jumped = None  # the true trajectory's state before a jump (to go back to if it does not settle)
     size = np.zeros(14)
     while done < n_cap:
         nb = max(2, min(block, n_cap - done))
         ns = min(SAMPLED, nb)
         fine = st.samples_per_T if done == 0 else 8  # the attractor's size from the first block
         blk = dataclasses.replace(quiet, n_poincare=ns, samples_per_T=fine)
-        r = runner.run_point(p, y, (nb - ns) * p.T, blk)  # the rest of the block in one step
+        try:
+            r = runner.run_point(p, y, (nb - ns) * p.T, blk)  # the rest of the block in one step
+        except Exception:
+            if jumped is None:
+                raise
+            y, jumps, jumped = jumped, JUMPS, None  # the jump left the physical range: undo, no more
+            continue
         PO = observables(p, r.tP, r.P[:, :16])
         size = np.maximum(size, np.ptp(observables(p, r.t, r.Yw), axis=0))
         done += nb
@@ -77,7 +133,14 @@ def run_settled(
         n = settled_period(PO, st.settle_tol, size)
         if n is not None:
             break
-        block *= 2
+        if jumped is not None:  # the jump did not settle: back to the true trajectory, no more jumps
+            y, jumps, jumped = jumped, JUMPS, None
+            continue
+        j = jump(p, r.P[:, :16], size) if st.extrapolate and jumps < JUMPS and ns >= 8 else None
+        if j is not None:
+            jumped, y, jumps = y, j[0], jumps + 1
+        else:
+            block *= 2
     out_st = st
     if n is not None:
         k = min(st.n_poincare, max(st.n_poincare_min, 8 * n))
@@ -89,5 +152,5 @@ def run_settled(
         out_st, done = st, done + len(r.P)  # the short record was more transient
         r = runner.run_point(p, r.y_end, 0.0, st)
         c = classify(r, st)
-    c.update(n_transient=done, n_periods=len(r.P), settled=-1 if n is None else n)
+    c.update(n_transient=done, n_periods=len(r.P), settled=-1 if n is None else n, jumps=jumps)
     return r, c, out_st

@@ -79,6 +79,7 @@ SCHEMA: dict[str, Field] = {
     "n_transient": Field("int", "transient periods run (settling transients, cosim.settle; -1: fixed)"),
     "n_periods": Field("int", "Poincaré periods recorded (settling transients; -1: n_poincare)"),
     "settled": Field("int", "period the transient settled to (-1: did not settle or fixed transient)"),
+    "jumps": Field("int", "jumps to a fitted fixed point in the transient (cosim.settle; -1: none)"),
     "k01": Field("float", "0-1 test K on delta at the Poincaré sections"),
     "d2": Field("float", "correlation dimension of the Poincaré section"),
     "lle": Field("float", "largest Lyapunov exponent (library period map; NaN: not computed)", "1/s"),

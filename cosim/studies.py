@@ -75,6 +75,10 @@ class Settings:
     #                          transient; a settled point then records n_poincare_min (or 8 n) periods
     #                          (cosim.settle); 0: fixed transients and n_poincare periods
     n_poincare_min: int = 16  # Poincaré periods of a settled point (at least 8 n)
+    lle_on_record: bool = False  # the LLE along the recorded Poincaré states (the neighbour alone
+    #                              integrated; lle_periods then at most the record less n_align)
+    extrapolate: bool = False  # with settle_tol > 0: jump to the fixed point of the fitted Poincaré
+    #                            map when the transient converges slowly (cosim.settle)
 
     def __post_init__(self) -> None:
         for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol"):
@@ -392,9 +396,12 @@ def classify(r: PointResult, st: Settings) -> dict:
             from cosim.analysis import largest_lyapunov
 
             m = gearbox_period_map(p, st.h_max)
+            n_align = 20  # align the separation first: unbiased on periodic orbits
+            ref = r.P[:, :16] if st.lle_on_record and len(r.P) > n_align + 1 else None
+            n_lle = st.lle_periods if ref is None else min(st.lle_periods, len(ref) - n_align - 1)
             ly = largest_lyapunov(
-                m, r.y_end, st.lle_periods, d0=1e-6, norm_scale=m.norm_scale, period=m.T, project=m.project,
-                n_align=20,  # align the separation first: unbiased on periodic orbits
+                m, r.y_end, n_lle, d0=1e-6, norm_scale=m.norm_scale, period=m.T, project=m.project,
+                n_align=n_align, reference=ref,
             )
             mo = classify_motion(
                 PO, size=size, tol=st.tol, observable=PO[:, 0], lle=ly.lle, lle_per_period=ly.lle_per_period

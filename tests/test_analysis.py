@@ -301,3 +301,57 @@ def test_gearbox_500rpm_through_the_library(capsys):
     assert (g.impact.paper, g.impact.contact) == ("II", "permanent contact")
     assert g.impact.delta_min == pytest.approx(d.min(), rel=1e-3)  # extremes between samples too
     assert g.impact.delta_max == pytest.approx(d.max(), rel=1e-3)
+
+
+def test_lle_on_a_recorded_reference_equals_the_two_trajectory_estimate():
+    """Benettin along a given reference trajectory integrates only the neighbour and gives the
+    same exponent as integrating both (Hénon, ≈ 0.42 per iteration)."""
+    y, ref = np.array([0.1, 0.1]), []
+    for _ in range(500):
+        y = henon(y)
+    for _ in range(4021):
+        ref.append(y)
+        y = henon(y)
+    both = largest_lyapunov(henon, ref[0], 4000, n_align=20)
+    calls = []
+
+    def counted(v):
+        calls.append(1)
+        return henon(v)
+
+    one = largest_lyapunov(counted, ref[0], 4000, n_align=20, reference=np.array(ref))
+    assert one.lle == pytest.approx(both.lle, rel=1e-12) and one.lle == pytest.approx(0.419, abs=0.02)
+    assert len(calls) == 4020  # the neighbour only
+    with pytest.raises(ValueError, match="reference must hold"):
+        largest_lyapunov(henon, ref[0], 4000, n_align=20, reference=np.array(ref[:100]))
+
+
+def test_extrapolation_finds_the_fixed_point_of_a_slow_linear_map_and_its_multipliers():
+    """x ↦ A x + c with multipliers 0.99 e^{±0.3i}, 0.97 and fast ones: a few iterates give the
+    fixed point to round-off where the iterates themselves are still far from it."""
+    from cosim.analysis.extrapolate import extrapolate
+
+    rng = np.random.default_rng(1)
+    Q = np.linalg.qr(rng.standard_normal((6, 6)))[0]
+    r, a = 0.99, 0.3
+    D = np.zeros((6, 6))
+    D[:2, :2] = r * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    D[2, 2], D[3, 3], D[4, 4], D[5, 5] = 0.97, 0.2, -0.1, 0.05
+    A = Q @ D @ Q.T
+    c = rng.standard_normal(6)
+    x_star = np.linalg.solve(np.eye(6) - A, c)
+    X = [np.zeros(6)]
+    for _ in range(12):
+        X.append(A @ X[-1] + c)
+    X = np.array(X)
+    assert np.linalg.norm(X[-1] - x_star) > 0.3 * np.linalg.norm(x_star)  # far from converged
+    e = extrapolate(X, rcond=1e-12)
+    assert np.linalg.norm(e.x - x_star) < 1e-8 * np.linalg.norm(x_star)
+    assert e.contracting()
+    assert np.sort(np.abs(e.multipliers))[-3:] == pytest.approx([0.97, 0.99, 0.99], abs=1e-6)
+    grow = np.array([X[0]])  # an unstable map: the fit says so
+    for _ in range(12):
+        grow = np.vstack([grow, 1.05 * grow[-1] + 1.0 + 0.1 * np.arange(6)])
+    assert not extrapolate(grow).contracting()
+    with pytest.raises(ValueError, match="at least 4"):
+        extrapolate(X[:3])

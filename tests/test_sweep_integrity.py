@@ -305,3 +305,35 @@ def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
     for k in ("poincare", "y_end", "n_transient", "n_periods", "settled", "k01"):
         np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)
     assert (a.motion.values == b.motion.values).all() and (a.impact.values == b.impact.values).all()
+
+
+def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_nothing(fmu_path):
+    """With ``extrapolate``, a point continued 4 rad/s from a settled orbit jumps to the fitted
+    fixed point and settles in fewer transient periods, with the class of the long transient; at
+    a chaotic point the jump (if tried) does not settle, is undone, and the Poincaré record is
+    the one without extrapolation."""
+    from cosim.settle import run_settled
+    from cosim.studies import FMURunner, classify, continue_state
+    from gearbox_fmu.parameters import Parameters
+
+    fast = dataclasses.replace(SETTLE, extrapolate=True, settle_tol=1e-3)
+    slow = dataclasses.replace(SETTLE, settle_tol=1e-3)
+    r = FMURunner(fmu_path)
+    try:
+        q, p = Parameters(omega1=300.0), Parameters(omega1=304.0)
+        y = r.run_point(q, None, 3.0, Settings(n_poincare=8, n_window=1, samples_per_T=8)).y_end
+        y = continue_state(y, p)
+        _, c_fast, _ = run_settled(r, p, y, 1.0, fast)
+        _, c_slow, _ = run_settled(r, p, y, 1.0, slow)
+        ref = classify(r.run_point(p, y, 1.0, dataclasses.replace(SETTLE, settle_tol=0.0)), SETTLE)
+        assert c_fast["jumps"] == 1 and c_fast["settled"] == 1
+        assert c_fast["n_transient"] < c_slow["n_transient"]
+        assert c_fast["motion"] == c_slow["motion"] == ref["motion"] == "1T"
+        assert c_fast["impact"] == ref["impact"]
+        ch = Parameters(omega1=108.6)
+        pf, cf, _ = run_settled(r, ch, None, 1.0, fast)
+        ps, cs, _ = run_settled(r, ch, None, 1.0, slow)
+        assert cf["settled"] == cs["settled"] == -1 and cf["motion"] == cs["motion"] != "1T"
+        np.testing.assert_allclose(pf.P, ps.P, rtol=1e-9, atol=1e-12)
+    finally:
+        r.close()

@@ -38,7 +38,8 @@ class Lyapunov:
 def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.ndarray, n_periods: int,
                      d0: float = 1e-8, norm_scale: np.ndarray | float | None = None, period: float = 1.0,
                      n_transient: int = 0, project: Callable[[np.ndarray], np.ndarray] | None = None,
-                     n_align: int = 0, seed: int = 0, progress: bool = False) -> Lyapunov:
+                     n_align: int = 0, seed: int = 0, progress: bool = False,
+                     reference: np.ndarray | None = None) -> Lyapunov:
     """Benettin's estimate of the largest Lyapunov exponent of the map ``y ↦ step_period(y)``.
 
     A reference and a neighbour at scaled distance ``d0`` are advanced one period each; the
@@ -50,6 +51,11 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
     is taken (e.g. to drop a neutral rigid-body direction). The exponent is
     ``Σ ln(d/d0) / (n_periods · period)``: per second when ``period`` is the forcing period T
     in seconds, per iteration for a map (period 1). ``n_transient`` periods are run first.
+
+    ``reference`` (optional): the reference trajectory already computed, its states one period
+    apart (rows y0, y1, ..., at least ``n_align + n_periods + 1``; ``y0`` is then its first row):
+    only the neighbour is integrated, each period from the reference state plus the pulled-back
+    separation (the same estimate at half the cost when the trajectory is recorded anyway).
     """
     if n_periods < 1:
         raise ValueError("n_periods must be ≥ 1")
@@ -62,6 +68,13 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
     if np.any(scale <= 0):
         raise ValueError("norm_scale must be positive")
     proj = project if project is not None else (lambda u: u)
+    ref = None
+    if reference is not None:
+        ref = np.asarray(reference, float)
+        if ref.ndim != 2 or ref.shape[1] != y.size or len(ref) < n_align + n_periods + 1 or n_transient:
+            raise ValueError(f"reference must hold >= n_align + n_periods + 1 = {n_align + n_periods + 1} "
+                             f"states of size {y.size} (and n_transient = 0), got {np.shape(reference)}")
+        y = ref[0].copy()
     for _ in range(n_transient):
         y = np.asarray(step_period(y), float)
     u = proj(np.random.default_rng(seed).standard_normal(y.size))
@@ -73,7 +86,7 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
     if progress:
         it = tqdm(it, desc="Lyapunov", unit="period")
     for i in it:
-        y = np.asarray(step_period(y), float)
+        y = ref[i + n_align + 1] if ref is not None else np.asarray(step_period(y), float)
         z = np.asarray(step_period(z), float)
         s = proj((z - y) / scale)
         d = float(np.linalg.norm(s))
