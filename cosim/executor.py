@@ -2,8 +2,8 @@
 
 :class:`Executor` runs ``fn(task, emit)`` for every task; each item a task passes to ``emit``
 reaches ``on_result(task_number, item)`` in the calling process as soon as it is produced
-(local pool: through a queue; Dask: when the task completes; in-process: at once), so the caller
-can store each point as it is done.
+(local pool: through a queue; Dask: through a ``distributed.Queue`` on the scheduler; in-process:
+at once), so the caller can store each point as it is done and show progress point by point.
 
 - ``workers=0``: in this process (tests, debugging);
 - ``workers=N`` (default 2): N local worker processes started with the 'spawn' method (no fork
@@ -94,10 +94,20 @@ def _call(fn: Callable, number: int, task: Any) -> None:
     _QUEUE.put(("done", number, None))
 
 
-def _dask_call(task: Any, fn: Callable) -> list:
-    items: list = []
-    fn(task, items.append)
-    return items
+def _dask_call(task: Any, number: int, fn: Callable, queue_name: str) -> int:
+    """A task on a Dask worker: every item goes to the scheduler's queue as soon as it is made."""
+    from distributed import Queue
+
+    q = Queue(queue_name)
+    n = 0
+
+    def emit(item: Any) -> None:
+        nonlocal n
+        q.put((number, item))
+        n += 1
+
+    fn(task, emit)
+    return n
 
 
 def _fmu_paths_dropper() -> Callable[[], bool]:
@@ -214,22 +224,44 @@ class Executor:
                 f.cancel()
 
     def _run_dask(self, fn: Callable, tasks: Sequence, on_result: Callable, key: str) -> None:
-        from distributed import as_completed
+        import uuid
 
+        from distributed import Queue
+
+        qname = f"{key}-items-{uuid.uuid4().hex[:12]}"
+        q = Queue(qname, client=self._client)
         futs = self._client.map(
-            _dask_call, list(tasks), fn=fn, pure=False, key=[f"{key}-{k}" for k in range(len(tasks))]
+            _dask_call, list(tasks), range(len(tasks)), fn=fn, queue_name=qname, pure=False,
+            key=[f"{key}-{k}" for k in range(len(tasks))],
         )
-        number = {f.key: k for k, f in enumerate(futs)}
+
+        def drain(wait: float | None) -> int:
+            try:
+                got = q.get(timeout=wait, batch=True) if wait is None else [q.get(timeout=wait)]
+            except TimeoutError:
+                return 0
+            got += q.get(batch=True) if wait is not None else []
+            for k, item in got:
+                on_result(k, item)
+            return len(got)
+
         try:
-            for f in as_completed(futs):
-                try:
-                    items = f.result()
-                except Exception as exc:  # KilledWorker, or the task raised
-                    k = number[f.key]
-                    raise WorkerError(f"task {k} failed on Dask: {type(exc).__name__}: {exc}") from exc
-                for item in items:
-                    on_result(number[f.key], item)
-                f.release()
+            left = list(range(len(futs)))
+            while left:
+                drain(0.5)
+                still = []
+                for k in left:
+                    f = futs[k]
+                    if f.status == "pending":
+                        still.append(k)
+                    elif f.status != "finished":  # KilledWorker, or the task raised
+                        drain(None)  # what the task emitted before it failed stays delivered
+                        exc = f.exception()
+                        raise WorkerError(f"task {k} failed on Dask: {type(exc).__name__}: {exc}") from exc
+                left = still
+            drain(None)  # every task returned after its last put: the queue now holds the rest
         finally:
             for f in futs:
                 f.cancel()
+            with contextlib.suppress(Exception):
+                q.close()

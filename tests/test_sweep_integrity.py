@@ -144,6 +144,40 @@ def test_dask_equals_the_local_pool_on_a_continuation(continued, tmp_path):
     assert len({w.split(":")[1] for w in dd.worker.values.ravel()}) == 2
 
 
+def _slow_points(task, emit):
+    for k in range(task):
+        emit((k, time.time()))
+        time.sleep(0.6)
+
+
+def test_dask_delivers_each_point_as_it_is_made_and_keeps_them_when_a_task_fails():
+    """On Dask the items reach the caller one by one while their task still runs (a progress bar
+    per point), and the items of a task that then fails are delivered before the error."""
+    distributed = pytest.importorskip("distributed")
+    from cosim.executor import Executor, WorkerError
+
+    got = []
+    with (
+        distributed.LocalCluster(
+            n_workers=1, processes=False, dashboard_address=None, silence_logs=40
+        ) as cluster,
+        distributed.Client(cluster) as client,
+        Executor(scheduler=client) as ex,
+    ):
+        ex.run(_slow_points, [3], lambda k, item: got.append((k, item, time.time())))
+        assert [(k, i) for k, (i, _), _ in got] == [(0, 0), (0, 1), (0, 2)]
+        assert got[0][2] < got[2][1][1]  # the first point arrived before the task made its last one
+
+        def failing(task, emit):
+            emit("kept")
+            raise RuntimeError("the FMU diverged")
+
+        kept = []
+        with pytest.raises(WorkerError, match="task 0 failed on Dask: RuntimeError: the FMU diverged"):
+            ex.run(failing, [0], lambda k, item: kept.append(item))
+        assert kept == ["kept"]
+
+
 def _descendants(pid: int) -> set[int]:
     """Every live process below ``pid`` (from /proc)."""
     parent = {}
