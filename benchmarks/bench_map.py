@@ -7,10 +7,14 @@ resumable store, then in the same run and on the same workers:
 - the Fig. 7 sweep at the map's speeds (the 1-D up/down continuation of the studies, fixed 3 s
   transients and 100 Poincaré periods: the Table 1 row of the map, by the studies' method), and
   the share of points where the map's motion and impact classes equal the study's (both branches);
+- the Fig. 7 sweep again with a 0.1 s longer transient: how far the reference reproduces itself
+  where attractors coexist (the ceiling of any agreement with it);
 - the fixed-settings grid: ``--grid`` independent points from the equilibrium (4 s + 100 T);
 
-and prints the cost per point of each (wall x workers / points), the map's points/s, and the
-estimated time of the full 200 x 100 map and of a 1000 x 500 map on N workers.
+and prints the cost per point of each (wall x workers / points), the map's points/s, the
+simulated time per point (transient, record, LLE) beside the floor the classification needs
+whatever the transient, and the estimated time of the full 200 x 100 map and of a 1000 x 500 map
+on N workers.
 
     .venv/bin/python benchmarks/bench_map.py [--preset omega-er] [--rows 100] [--workers 2]
         [--store results/maps/omega-er] [--scheduler tcp://host:8786] [--figure map.png]
@@ -26,6 +30,27 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+
+def simulated_work(ds) -> dict[str, float]:
+    """Simulated seconds per point of a map store: transient, Poincaré record, LLE neighbour (the
+    LLE along the record integrates the neighbour over the record), and the floor the
+    classification needs whatever the transient (the record and LLE of the non-periodic points,
+    max(16, 8 n) periods of an nT point)."""
+    import numpy as np
+
+    dims = ds["motion"].dims
+    T = (2 * np.pi / ds["omega1"]).broadcast_like(ds["motion"]).transpose(*dims).values
+    ok = ds["status"].values == "ok"
+    n_tr = np.where(ds["n_transient"].values >= 0, ds["n_transient"].values, 0)
+    n_rec = np.where(ds["n_periods"].values >= 0, ds["n_periods"].values, 0)
+    lle = np.isfinite(ds["lle"].values) * np.maximum(n_rec - 1, 0)
+    periodic = ds["n"].values > 0
+    floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + 99 * np.isfinite(ds["lle"].values))
+    out = {k: float(np.mean((v * T)[ok])) for k, v in
+           (("transient", n_tr), ("record", n_rec), ("lle", lle), ("floor", floor))}
+    out["total"] = out["transient"] + out["record"] + out["lle"]
+    return out
 
 
 def main() -> None:
@@ -46,6 +71,8 @@ def main() -> None:
     ap.add_argument("--figure", type=Path, default=None, help="write the map PNG here")
     ap.add_argument("--grid", type=int, default=24, help="points of the fixed-settings grid (0: skip)")
     ap.add_argument("--no-compare", action="store_true", help="skip the Fig. 7 sweep at the map's speeds")
+    ap.add_argument("--no-self-check", dest="self_check", action="store_false",
+                    help="skip the Fig. 7 sweep rerun with a 0.1 s longer transient (the reference's spread)")
     a = ap.parse_args()
     full = PRESETS[a.preset](fmu=str(DEFAULT_FMU))
     xname, yname = full.names
@@ -72,13 +99,21 @@ def main() -> None:
           f"{per_map * 1e3:.1f} ms per point in the workers (transient periods: median "
           f"{np.nanmedian(np.where(ds.n_transient.values >= 0, ds.n_transient.values, np.nan)):.0f}; "
           f"settled {np.mean(ds.settled.values > 0):.0%} of the points)")
+    work = simulated_work(ds)
+    print(f"simulated time per point: {work['total']:.2f} s (transient {work['transient']:.2f} s, Poincaré "
+          f"record {work['record']:.2f} s, LLE neighbour {work['lle']:.2f} s); "
+          f"{1e3 * per_map / work['total']:.1f} ms of worker time per simulated second")
+    t_floor = work["floor"] * per_map / work["total"] * 2 * FULL_SHAPE[0] * FULL_SHAPE[1] / n_w
+    print(f"floor of the classification itself (no transient; 100 periods + LLE where not periodic, "
+          f"max(16, 8n) where nT): {work['floor']:.2f} s per point = {t_floor:.0f} s for the full map on "
+          f"{n_w} workers at this cost per simulated second")
     if a.figure:
         print(f"wrote {res.plot_maps(a.figure)}")
     per_fig7 = per_grid = float("nan")
     if not a.no_compare:
         from cosim.maps import MAP_SETTINGS
 
-        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0)
+        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0, extrapolate=False, lle_on_record=False)
         ref = SweepSpec({xname: full.axes[xname]}, Parameters(), fixed, fmu=spec.fmu, continuation=xname,
                         n_chunks=spec.n_chunks)  # the same chunks: the same history along ω
         t1 = time.perf_counter()
@@ -96,12 +131,21 @@ def main() -> None:
         print(f"classes at the {same_m.size} shared points ({yname} = {y_all[i_ref]:g}, both branches): "
               f"motion {same_m.mean():.1%}, impact {same_i.mean():.1%}, both {(same_m & same_i).mean():.1%} "
               "(goal >= 98 %)")
+        if a.self_check:  # how reproducible the reference is: the same sweep, a 0.1 s longer transient
+            other = dataclasses.replace(fixed, t_transient_cont=fixed.t_transient_cont + 0.1)
+            ref2 = dataclasses.replace(ref, settings=other)
+            s2 = run_sweep(ref2, Path(tmp.name) / "fig7-self", scheduler=a.scheduler, workers=a.workers,
+                           desc="Fig. 7 sweep, transient + 0.1 s").result().ds
+            m2, i2 = s2.motion.values == st.motion.values, s2.impact.values == st.impact.values
+            print(f"the Fig. 7 sweep against itself with a {other.t_transient_cont:g} s transient: motion "
+                  f"{m2.mean():.1%}, impact {i2.mean():.1%}, both {(m2 & i2).mean():.1%} "
+                  "(the reference's own reproducibility: a ceiling for the map's agreement)")
         up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
         print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")
     if a.grid > 0:
         from cosim.maps import MAP_SETTINGS
 
-        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0)
+        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0, extrapolate=False, lle_on_record=False)
         w = np.linspace(full.axes[xname][0], full.axes[xname][-1], a.grid)
         g = SweepSpec({xname: tuple(w)}, Parameters(), fixed, fmu=spec.fmu)
         t2 = time.perf_counter()
