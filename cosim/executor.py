@@ -252,7 +252,7 @@ class Executor:
                 still = []
                 for k in left:
                     f = futs[k]
-                    if f.status == "pending":
+                    if f.status in ("pending", "lost"):  # lost: its worker died, Dask reschedules it
                         still.append(k)
                     elif f.status != "finished":  # KilledWorker, or the task raised
                         drain(None)  # what the task emitted before it failed stays delivered
