@@ -31,74 +31,15 @@ from . import claims as cl
 from .causes import forensics_summary as summary
 from .checks import REPRODUCED, Data
 from .studies import DEFAULT_FMU, Settings
+from .variants import linear_peak, run_points, variant_task, variants
 
-FACTORS = ((10.0, "×10"), (0.1, "/10"), (100.0, "×100"), (0.01, "/100"), (2.0, "×2"), (0.5, "/2"),
-           (3.0, "×3"), (1 / 3, "/3"))
-#: Table 1's parameters (the controls ω1, e_r, T_dr and the tooth numbers excluded)
-SINGLES = ("rb1", "rb2", "m1", "m2", "J1", "J2", "Jd", "Jg", "alpha", "km", "cm", "rho1", "rho2",
-           "kt1", "kt2", "ct1", "ct2", "kx1", "ky1", "kx2", "ky2", "cx1", "cy1", "cx2", "cy2", "b", "em",
-           "Tdm", "Tgm", "Tgr")
-#: symmetric pairs (and the bearing stiffnesses as one group)
-GROUPS = (("kt1", "kt2"), ("J1", "J2"), ("Jd", "Jg"), ("m1", "m2"), ("rb1", "rb2"), ("rho1", "rho2"),
-          ("kx1", "ky1", "kx2", "ky2"), ("cx1", "cy1", "cx2", "cy2"), ("ct1", "ct2"), ("Tdm", "Tgm"))
 #: claims read from the motion class need the full Poincaré record; the others a short one
 MOTION = {"fig4c", "fig5c", "fig9c", "fig12a", "fig13ac"}
-
-
-def variants() -> list[tuple[str, dict]]:
-    """(label, Parameters changes) of every single change and pair change that Table 1 admits."""
-    base = Parameters()
-    out = []
-    for names in [(n,) for n in SINGLES] + list(GROUPS):
-        for f, lab in FACTORS:
-            ch = {n: getattr(base, n) * f for n in names}
-            try:
-                base.replace(**ch)
-            except ValueError:
-                continue  # e.g. α × 10 (no pressure angle)
-            if "alpha" in ch and not ch["alpha"] < np.pi / 2:
-                continue
-            out.append(("+".join(names) + " " + lab, ch))
-    return out
-
-
-def linear_peak(p: Parameters, lo: float = 50.0, hi: float = 900.0) -> float:
-    """ω1 [rad/s] of the largest |δ/e| of the linear mesh response with ωm = z1 ω1."""
-    from gearbox_fmu.modes import mesh_response
-
-    w1 = np.linspace(lo, hi, 1701)
-    d, _ = mesh_response(p, p.z1 * w1)
-    return float(w1[int(np.argmax(np.abs(d)))])
 
 
 def _cases_of(claim: cl.Claim) -> list[str]:
     kind, what = claim.study.split(":")
     return what.split("+") if kind == "case" else []
-
-
-def run_variant_task(task: tuple, emit) -> None:
-    """One operating point of a variant in a worker, through the library (the FMU's own integrator,
-    which the FMU path follows to 1e-9): emits (task, Dataset), or (task, None) when it diverges."""
-    from gearbox_fmu.model import equations
-
-    from .scans import case_point
-
-    ct, fmu, eq = task
-    st = dict(ct.settings)
-    st["backend"] = "library"
-    try:
-        with equations(eq):
-            lib = dataclasses.replace(ct, settings=tuple(sorted(st.items())))
-            emit((ct, case_point((lib, fmu))[1]))
-    except (RuntimeError, ValueError, FloatingPointError):
-        emit((ct, None))
-
-
-def _run(tasks: list, pool, fmu: Path, eq: str, desc: str, progress: bool) -> dict:
-    from .scans import run_on
-
-    todo = list(dict.fromkeys(tasks))
-    return run_on(pool, run_variant_task, [(t, str(fmu), eq) for t in todo], desc, progress)
 
 
 def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: bool = True,
@@ -108,7 +49,7 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
 
     from .executor import Executor
     from .reproduce import make_plan
-    from .scans import CaseTask, primary_tasks
+    from .scans import primary_tasks
     from .sweep_tasks import close_runner
 
     ref = json.loads((run_dir / "claims.json").read_text(encoding="utf-8"))
@@ -126,10 +67,8 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
         "screen": short.as_dict(), "check": plan.case_settings.as_dict()}}
     t0 = time.perf_counter()
 
-    def task(name: str, ch: dict, st: Settings) -> CaseTask:
-        t = prim[name]
-        return CaseTask.make(name, {**dict(t.changes), **ch}, dataclasses.replace(
-            st, t_transient=dict(t.settings)["t_transient"]), t.init)
+    def task(name: str, ch: dict, st: Settings):
+        return variant_task(prim[name], ch, st)
 
     case_claims = [cl.BY_ID[k] for k in targets if _cases_of(cl.BY_ID[k])]
     with Executor(workers) as pool:
@@ -137,7 +76,7 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
         need = sorted({n for c in case_claims for n in _cases_of(c)})
         st_of = {n: plan.case_settings if any(n in _cases_of(c) and c.id in MOTION for c in case_claims)
                  else short for n in need}
-        screen = _run([task(n, ch, st_of[n]) for _, ch in vs for n in need], pool, fmu, "spec",
+        screen = run_points([task(n, ch, st_of[n]) for _, ch in vs for n in need], pool, fmu, "spec",
                       "forensics: variants on their studies", progress)
         flips: dict[str, list] = {c.id: [] for c in case_claims}
         best: dict[str, tuple] = {}
@@ -155,8 +94,8 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
                     best[r.claim.id] = (m, lab, r.outcome.measured)
         # 2. what each flipping change breaks among the claims that hold (every operating point)
         flipping = {x["change"]: x["changes"] for f in flips.values() for x in f}
-        full = _run([task(n, ch, plan.case_settings) for ch in flipping.values() for n in prim], pool, fmu,
-                    "spec", "forensics: flipping changes, all points", progress)
+        full = run_points([task(n, ch, plan.case_settings) for ch in flipping.values() for n in prim], pool,
+                          fmu, "spec", "forensics: flipping changes, all points", progress)
         broken, confirmed = {}, {}
         for lab, ch in flipping.items():
             mine = {n: full[task(n, ch, plan.case_settings)] for n in prim}
@@ -168,7 +107,7 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
                                  if r.claim.id in holding and r.verdict != REPRODUCED)
             confirmed[lab] = {r.claim.id for r in rows if r.verdict == REPRODUCED}
         # 3. the printed equations on every operating point (library back end)
-        printed = _run([task(n, {}, plan.case_settings) for n in prim], pool, fmu, "printed",
+        printed = run_points([task(n, {}, plan.case_settings) for n in prim], pool, fmu, "printed",
                        "forensics: printed equations", progress)
         p_cases = {n: printed[task(n, {}, plan.case_settings)] for n in prim}
         p_rows = {r.claim.id: r for r in cl.evaluate(Data(
@@ -200,8 +139,7 @@ def search(run_dir: Path, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: b
                 "change": peaks[0][1], "margin": 15.0 / peaks[0][0],
                 "measured": f"linear peak {peaks[0][0]:.0f} rad/s from 330"}
     for k in targets:
-        out["claims"].setdefault(k, {"note": "not searched: a sweep claim (a sweep per variant is "
-                                     "beyond the budget); the printed equations not swept either"})
+        out["claims"].setdefault(k, {"note": "a sweep claim: searched by `gearbox-cosim forensics --sweeps`"})
     out["diverged"] = diverged
     out["wall_s"] = time.perf_counter() - t0
     out["summary"] = summary(out)
@@ -215,9 +153,32 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     ap.add_argument("--fmu", type=Path, default=DEFAULT_FMU)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--claims", nargs="*", help="only these claim ids")
+    ap.add_argument("--sweeps", action="store_true",
+                    help="the sweep claims (Figs 7, 11, 15): the two-stage search of cosim.forensics_sweeps "
+                    "instead of the operating points' search")
+    ap.add_argument("--sweep-scans", action="store_true",
+                    help="the transient and initial-state scans on the quick plan's sweeps (through the "
+                    "FMU); alone or with --sweeps")
+    ap.add_argument("--finalists", type=int, default=None,
+                    help="with --sweeps: variants per claim given the full quick sweep (default 3)")
     ap.add_argument("--limit", type=int, help=argparse.SUPPRESS)
     ap.set_defaults(func=main)
     return ap
+
+
+def merge(old: dict | None, new: dict, sweeps: bool) -> dict:
+    """``new`` (of the sweep search, ``sweeps``, or of the operating points' search) merged into an
+    earlier forensics.json: each search keeps the other's entries."""
+    if not old:
+        return new
+    if sweeps:
+        out = {**old, **{k: v for k, v in new.items() if k != "claims"}}
+        out["claims"] = {**old.get("claims", {}), **new["claims"]}
+        return out
+    out = {**new, **{k: old[k] for k in ("sweep_search", "sweep_scans") if k in old}}
+    out["claims"] = {**new["claims"], **{k: c for k, c in old.get("claims", {}).items()
+                                         if c.get("search") == "sweeps"}}
+    return out
 
 
 def main(args: argparse.Namespace) -> int:
@@ -226,8 +187,30 @@ def main(args: argparse.Namespace) -> int:
     run = Path(args.run)
     if not (run / "claims.json").exists():
         raise SystemExit(f"{run}/claims.json: run `gearbox-cosim reproduce --out {run}` first")
-    f = search(run, Path(args.fmu), args.workers, only=args.claims, limit=args.limit)
-    (run / "forensics.json").write_text(json.dumps(f, indent=1, ensure_ascii=False), encoding="utf-8")
+    path = run / "forensics.json"
+    old = json.loads(path.read_text(encoding="utf-8")) if path.exists() else None
+    t0 = time.perf_counter()
+    if args.sweeps or args.sweep_scans:
+        from .forensics_sweeps import FINALISTS, search_sweeps
+
+        ref = json.loads((run / "claims.json").read_text(encoding="utf-8"))
+        f: dict = {"claims": {}}
+        if args.sweep_scans:
+            from .reproduce import make_plan
+            from .scans import scan_sweeps
+
+            f["sweep_scans"] = scan_sweeps(make_plan(True), ref, Path(args.fmu), args.workers)
+        if args.sweeps:
+            f.update(search_sweeps(run, ref, Path(args.fmu), args.workers, only=args.claims, limit=args.limit,
+                                   finalists=args.finalists or FINALISTS))
+        f = merge(old, f, sweeps=True)
+        f.setdefault("variants", len(variants()))
+        f.setdefault("choices", ref.get("choices", {}))
+    else:
+        new = search(run, Path(args.fmu), args.workers, only=args.claims, limit=args.limit)
+        f = merge(old, new, sweeps=False)
+    f["summary"] = summary(f)
+    path.write_text(json.dumps(f, indent=1, ensure_ascii=False), encoding="utf-8")
     print(f["summary"])
-    print(f"forensics: {run / 'forensics.json'} ({f['wall_s']:.0f} s)")
+    print(f"forensics: {path} ({time.perf_counter() - t0:.0f} s)")
     return 0

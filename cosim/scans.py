@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from gearbox_fmu.parameters import Parameters
+from gearbox_fmu.parameters import RPM, Parameters
 
 from . import claims as cl
 from .assumptions import ASSUMPTIONS, BY_NAME, choose, holding, speed_changes
 from .checks import Data
-from .studies import DEFAULT_FMU, Settings, classify
+from .studies import DEFAULT_FMU, Settings, classify, start_state
 
 
 @dataclass(frozen=True)
@@ -39,20 +39,6 @@ class CaseTask:
         return cls(name, tuple(sorted(changes.items())), tuple(sorted(st.as_dict().items())), init)
 
 
-def initial_state(p: Parameters, kind: str) -> np.ndarray | None:
-    """The start state of ``kind`` (:data:`cosim.assumptions.INITIAL_STATES`); None: the FMU's
-    equilibrium start."""
-    from gearbox_fmu.model import drift_free_speed, rigid_mode_speeds
-
-    if kind == "equilibrium":
-        return None
-    if kind == "undeformed":
-        return np.concatenate([np.zeros(8), rigid_mode_speeds(p, drift_free_speed(p))])
-    if kind == "zero":
-        return np.zeros(16)
-    raise ValueError(f"unknown initial state {kind!r}")
-
-
 def case_point(task: tuple) -> tuple[CaseTask, xr.Dataset]:
     """One operating point in a worker (its FMU reused): (task, Dataset of the point)."""
     from .points import case_dataset
@@ -61,7 +47,7 @@ def case_point(task: tuple) -> tuple[CaseTask, xr.Dataset]:
     ct, fmu = task
     st = Settings(**dict(ct.settings))
     p = Parameters().replace(**dict(ct.changes))
-    r = runner(st, fmu).run_point(p, initial_state(p, ct.init), st.t_transient, st)
+    r = runner(st, fmu).run_point(p, start_state(p, ct.init), st.t_transient, st)
     ds = case_dataset(ct.name, r, classify(r, st), st)
     ds.attrs["initial_state"] = ct.init
     return ct, ds
@@ -189,6 +175,82 @@ def scan_cases(plan, pool, fmu: Path = DEFAULT_FMU, progress: bool = True,
     if missing:
         done.update(run_cases(missing, pool, fmu, progress, "primary operating points"))
     return res, {n: done[t] for n, t in prim.items()}
+
+
+def study_sweeps(plan, choice: dict) -> dict:
+    """The plan's sweeps at a run's conditions ``choice`` (Fig. 11 at its chosen speed): {name: sweep}."""
+    rpm = float(choice.get("er_speed", BY_NAME["er_speed"].prior))
+    return {sp.name: (dataclasses.replace(sp, base={**sp.base, "omega1": rpm * RPM}) if sp.name == "fig11"
+                      else sp) for sp in plan.sweeps}
+
+
+def run_sweeps(pool, jobs: list, progress: bool, desc: str, fmu: Path = DEFAULT_FMU) -> dict:
+    """Each job (key, StudySweep, values, Parameters changes, Settings, n_chunks, variant: the
+    start state and equations of :func:`cosim.sweep.run_sweep`, or None) through the sweep engine
+    on ``pool``, one after the other: {key: the (branch, value) Dataset (attrs ``failed_points``,
+    ``first_error``), None when every point failed}."""
+    from tqdm.auto import tqdm
+
+    from .sweep import sweep
+
+    out = {}
+    for key, sp, values, ch, st, n_chunks, variant in tqdm(jobs, desc=desc, unit="sweep",
+                                                          disable=not progress):
+        try:
+            base = Parameters().replace(**{**sp.base, **ch})
+        except ValueError:
+            out[key] = None
+            continue
+        res = sweep(sp.control, values, base, st, n_chunks=n_chunks, workers=pool, fmu=fmu, progress=False,
+                    variant=variant)
+        ds = res.along()
+        bad = ds.status.values != "ok"
+        ds.attrs["failed_points"] = int(bad.sum())
+        if bad.any() and "error" in ds:
+            ds.attrs["first_error"] = str(ds.error.values[bad][0])
+        out[key] = None if bad.all() else ds
+    return out
+
+
+def scan_sweeps(plan, ref: dict, fmu: Path = DEFAULT_FMU, workers: int = 2, progress: bool = True) -> dict:
+    """The transient and the initial state on the ``plan``'s sweeps (Figs 7, 11, 15 at the run's
+    conditions ``ref["choices"]``), through the FMU on the sweep engine: for each scanned value the
+    sweep claims' verdicts, measured values and margins.
+
+    A scanned transient ``v`` is every point's transient (a chunk's first point from the start
+    state and each continued point); a scanned initial state starts each chunk's first point (the
+    continued points start from their predecessor's end state).
+    """
+    from .executor import Executor
+    from .sweep_tasks import close_runner
+
+    t0 = time.perf_counter()
+    choice = ref.get("choices") or {}
+    d0 = Data({}, {}, spectrum_signal=choice.get("spectrum_signal", "x1"),
+              waterfall_signal=choice.get("waterfall_signal", "x1"))
+    sps = study_sweeps(plan, choice)
+    ss = plan.sweep_settings
+    tr, ini = BY_NAME["transient"], BY_NAME["initial_state"]
+    runs = [("transient", v, dataclasses.replace(ss, t_transient=v, t_transient_cont=v), "equilibrium")
+            for v in tr.values]
+    runs += [("initial_state", k, ss, k) for k in ini.values if k != ini.prior]
+    jobs = [((name, v, f), sp, sp.values, {}, st, plan.n_chunks, None if k == ini.prior else {"init": k})
+            for name, v, st, k in runs for f, sp in sps.items()]
+    with Executor(workers) as pool:
+        done = run_sweeps(pool, jobs, progress, "scan: transient, initial state on the sweeps", fmu)
+    close_runner()
+    out = []
+    for name, v, _, _ in runs:
+        sw = {f: done[(name, v, f)] for f in sps if done[(name, v, f)] is not None}
+        for r in cl.evaluate(dataclasses.replace(d0, sweeps=sw)):
+            if r.claim.study.startswith("sweep:"):
+                out.append({"assumption": name, "value": BY_NAME[name].label(v), "claim": r.claim.id,
+                            "verdict": r.verdict, "measured": r.outcome.measured,
+                            "margin": float(r.outcome.margin), "quantity": r.outcome.quantity})
+    return {"plan": plan.mode, "prior": {"transient": f"{ss.t_transient:g} s first point, "
+                                                    f"{ss.t_transient_cont:g} s continued",
+                                       "initial_state": ini.prior},
+            "rows": out, "sweeps": len(jobs), "wall_s": time.perf_counter() - t0}
 
 
 def scan_signals(res: ScanResult, cases: dict, sweeps: dict) -> None:

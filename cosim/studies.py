@@ -254,6 +254,19 @@ def continue_state(y_end: np.ndarray, p_new: Parameters) -> np.ndarray:
     return y
 
 
+def start_state(p: Parameters, kind: str) -> np.ndarray | None:
+    """The start state of ``kind`` (:data:`cosim.assumptions.INITIAL_STATES`): None for
+    "equilibrium" (the spec's start, the FMU's init_mode 0); "undeformed": all displacements and
+    rates zero but the drift-free rigid-body speed; "zero": all 16 states zero."""
+    if kind == "equilibrium":
+        return None
+    if kind == "undeformed":
+        return np.concatenate([np.zeros(8), rigid_mode_speeds(p, drift_free_speed(p))])
+    if kind == "zero":
+        return np.zeros(16)
+    raise ValueError(f"unknown initial state {kind!r}")
+
+
 def describe(p: Parameters) -> str:
     return (
         f"omega1={p.omega1:.4g} rad/s ({p.omega1 / RPM:.4g} r/min), er={p.er * 1e6:.4g} um, "

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import functools
 import sys
 import tempfile
 import time
@@ -90,12 +91,16 @@ def run_sweep(
     progress: bool = True,
     executor: Executor | None = None,
     desc: str = "sweep",
+    variant: dict | None = None,
 ) -> SweepReport:
     """Compute every point of ``spec`` not yet (or not intact) in ``store``, writing each as it completes.
 
     ``scheduler``: None for a local 'spawn' process pool of ``workers`` processes (0: this
     process), else a Dask scheduler address or ``distributed.Client``; or an open ``executor``
-    (reused across sweeps). Returns a :class:`SweepReport` (``.result()``: the SweepResult).
+    (reused across sweeps). ``variant``: keyword options of :func:`cosim.sweep_tasks.run_task`
+    (``init``: the start state of a chunk's first point; ``equations``: the library's equation
+    variant), which the store's definition does not record: give them with a fresh store only.
+    Returns a :class:`SweepReport` (``.result()``: the SweepResult).
     """
     from tqdm.auto import tqdm
 
@@ -128,7 +133,8 @@ def run_sweep(
             bar.update(1)
 
         try:
-            ex.run(run_task, tasks, on_result, key=f"sweep-{st.digest[:12]}")
+            fn = functools.partial(run_task, **variant) if variant else run_task
+            ex.run(fn, tasks, on_result, key=f"sweep-{st.digest[:12]}")
         finally:
             bar.close()
             st.sync()
@@ -154,11 +160,13 @@ def sweep(
     desc: str | None = None,
     store: str | Path | None = None,
     spectra: tuple[str, ...] = ("x1", "theta_1", "delta"),
+    variant: dict | None = None,
 ):
     """Up/down continuation sweep of ``control`` ('omega1', 'er' or 'Tdr', SI values): the studies' sweep.
 
     ``workers``: a number of local processes (0 or 1: this process) or an open :class:`Executor`;
-    ``store``: where the points go (resumable; default a temporary folder). Returns the
+    ``store``: where the points go (resumable; default a temporary folder); ``variant``: the
+    start state and equations of :func:`run_sweep` (only with the default temporary store). Returns the
     :class:`~cosim.sweep_result.SweepResult`.
     """
     if control not in CONTROLS:
@@ -168,12 +176,14 @@ def sweep(
         Settings() if st is None else st, fmu=str(fmu), continuation=control, branches=tuple(branches),
         n_chunks=n_chunks, spectra=spectra,
     )
+    if variant and store is not None:
+        raise ValueError("a sweep variant (start state, equations) runs into a temporary store only")
     ex = workers if isinstance(workers, Executor) else None
     n = 0 if ex is not None or workers <= 1 else int(workers)
     with tempfile.TemporaryDirectory(prefix="sweep-") if store is None else contextlib.nullcontext() as tmp:
         rep = run_sweep(
             spec, Path(tmp) / "store" if store is None else store, workers=n, progress=progress, executor=ex,
-            desc=desc or f"sweep {control}",
+            desc=desc or f"sweep {control}", variant=variant,
         )
         return rep.result()
 

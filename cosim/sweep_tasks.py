@@ -27,7 +27,7 @@ import numpy as np
 from gearbox_fmu.parameters import Parameters
 
 from .settle import run_settled
-from .studies import PointResult, PointRunner, Settings, classify, continue_state, make_runner
+from .studies import PointResult, PointRunner, Settings, classify, continue_state, make_runner, start_state
 from .sweep_spec import Task
 
 _RUNNER: PointRunner | None = None
@@ -74,8 +74,22 @@ def reduce_point(
     return out
 
 
-def run_task(task: Task, emit) -> None:
-    """Run the points of ``task`` in order; ``emit(record)`` gets each point's record."""
+def run_task(task: Task, emit, init: str = "equilibrium", equations: str = "spec") -> None:
+    """Run the points of ``task`` in order; ``emit(record)`` gets each point's record.
+
+    ``init``: the start state of a point not continued from a predecessor
+    (:func:`cosim.studies.start_state`; the spec's equilibrium by default); ``equations``: the
+    library's equation variant (:class:`gearbox_fmu.model.equations`; the library back end only,
+    the FMU runs the spec's)."""
+    from gearbox_fmu.model import equations as variant
+
+    if equations != "spec" and task.settings.get("backend") != "library":
+        raise ValueError(f"equations={equations!r} needs the library back end (the FMU runs the spec's)")
+    with variant(equations):
+        _run_points(task, emit, init)
+
+
+def _run_points(task: Task, emit, init: str) -> None:
     import gearbox_fmu
 
     st = Settings(**task.settings)
@@ -95,7 +109,7 @@ def run_task(task: Task, emit) -> None:
             run = runner(st, task.fmu)
             if y0 is None:
                 position = 0
-            start = None if y0 is None else continue_state(y0, p)
+            start = start_state(p, init) if y0 is None else continue_state(y0, p)
             t_tr = st.t_transient if y0 is None else st.t_transient_cont
             if st.settle_tol > 0:
                 r, classes, rst = run_settled(run, p, start, t_tr, st)
