@@ -48,11 +48,103 @@ def from_scans(cid: str, scan) -> tuple[str, list[float]]:
     return "; ".join(flips), [m for m in margins if np.isfinite(m) or math.isinf(m)]
 
 
+def from_sweep_scans(cid: str, sweep_scans: dict | None) -> str:
+    """What the transient and initial-state scans of the sweeps (:func:`cosim.scans.scan_sweeps`)
+    say of claim ``cid``: the values that flip it, else its margin at every scanned value."""
+    rows = [r for r in (sweep_scans or {}).get("rows", []) if r["claim"] == cid]
+    if not rows:
+        return ""
+    ok = [f"{r['assumption']} {r['value']}" for r in rows if r["verdict"] == REPRODUCED]
+    if ok:
+        return (f"on the quick plan's sweeps through the FMU it holds with {', '.join(ok)} ("
+                + "; ".join(r["measured"] for r in rows if r["verdict"] == REPRODUCED) + ")")
+    per = ", ".join(f"{r['value']} {_fmt(r['margin'])}" for r in rows)
+    return (f"no scanned transient or initial state flips it on the quick plan's sweeps ({len(rows)} sweeps "
+            f"through the FMU; {rows[0]['quantity']}: {per})")
+
+
+def screen_text(cid: str, e: dict) -> str:
+    """One variant's numbers on the sweep screen of claim ``cid`` (:mod:`cosim.forensics_sweeps`)."""
+    if e.get("m") is None:
+        return "diverged"
+    x = e.get("x", {})
+    if cid == "fig7a-peak":
+        lin = f", linear {e['linear_peak']:g}" if "linear_peak" in e else ""
+        return f"peak {x.get('omega_peak', float('nan')):g}{lin} rad/s"
+    if cid == "fig7a-jump":
+        return f"ratio {x.get('ratio_max', float('nan')):.2f} at {x.get('at', float('nan')):g} rad/s"
+    if "ranges_ok" in x:
+        return f"{x['ranges_ok']}/{x['ranges']} ranges, share {x['mean_share']:.2f}"
+    if "present" in x:
+        n = round(3 * e["m"]) if x.get("ordered") else None
+        return f"{n} of I, II, III in order" if n is not None else "classes out of order"
+    return f"margin {_fmt(e['m'])}"
+
+
+def sweep_rows(forensics: dict | None, n_near: int = 5) -> dict | None:
+    """The sweep search of :mod:`cosim.forensics_sweeps` as the report's table rows."""
+    from .forensics_sweeps import nearest, passes
+
+    if not forensics or "sweep_search" not in forensics:
+        return None
+    rows = []
+    for k, f in forensics["claims"].items():
+        if f.get("search") != "sweeps":
+            continue
+        var = {lab: e for lab, e in f["screen"].items() if lab != "Table 1"}
+        ok = [lab for lab, e in var.items() if e.get("m") is not None and not e.get("failed")]
+        fin = [f"{x['change']}: {x['verdict']}" + (f" ({x['measured']})" if "measured" in x else "")
+               for x in f["finalists"]]
+        rows.append({
+            "id": k, "tried": f["tried"], "base": screen_text(k, f["screen"].get("Table 1", {"m": None})),
+            "passed": sum(passes(var[lab]) for lab in ok), "diverged": len(var) - len(ok),
+            "nearest": "; ".join(f"{lab}: {screen_text(k, var[lab])}" for lab in nearest(var, n_near)),
+            "finalists": "; ".join(fin),
+            "flips": "; ".join(f"{x['change']} ({', '.join(x['breaks']) or 'breaks none'})"
+                               for x in f["flips"]) or "none",
+            "printed": f"{f['printed']['verdict']} ({f['printed']['measured']})" if "printed" in f else "",
+        })
+    return {"info": forensics["sweep_search"], "rows": rows}
+
+
+def _sweep_forensics(cid: str, f: dict) -> str:
+    from .forensics_sweeps import passes
+
+    scr = f.get("screen", {})
+    var = {k: e for k, e in scr.items() if k != "Table 1"}
+    passed = [k for k, e in var.items() if passes(e)]
+    div = sum(e.get("m") is None for e in var.values())
+    base = scr.get("Table 1")
+    near = ", ".join(f"{x['change']} ({screen_text(cid, x['screen'])})" for x in f.get("finalists", [])
+                     if "screen" in x)
+    txt = (f"screen of {f['tried']} Table-1 changes on coarse sweeps: {len(passed)} pass it, {div} diverge"
+           + (f" (Table 1 itself: {screen_text(cid, base)})" if base else "")
+           + (f"; nearest: {near}" if near else ""))
+    fin = [x for x in f.get("finalists", []) if "measured" in x]
+    if fin:
+        txt += "; on the full quick sweep: " + "; ".join(f"{x['change']} {x['verdict']} ({x['measured']})"
+                                                        for x in fin)
+    flips = f.get("flips", [])
+    if flips:
+        txt += "; reproduced by " + ", ".join(
+            f"{x['change']} (" + ("breaks " + ", ".join(x["breaks"]) if x.get("breaks")
+                                  else "no holding claim broken") + ")" for x in flips)
+    else:
+        txt += f"; none of the {f['tried']} reproduces it"
+    pv = f.get("printed")
+    if pv:
+        txt += f"; printed equations (quick sweep): {pv['verdict']} ({pv['measured']})"
+    return txt
+
+
 def from_forensics(cid: str, forensics: dict | None) -> str:
-    """The misprint search and the printed-equation variant for ``cid`` (:mod:`cosim.forensics`)."""
+    """The misprint search and the printed-equation variant for ``cid`` (:mod:`cosim.forensics`;
+    the sweep claims: :mod:`cosim.forensics_sweeps`)."""
     if not forensics or cid not in forensics.get("claims", {}):
         return ""
     f = forensics["claims"][cid]
+    if f.get("search") == "sweeps":
+        return _sweep_forensics(cid, f)
     parts = []
     pv = f.get("printed")
     if pv:
@@ -87,7 +179,17 @@ def forensics_summary(f: dict) -> str:
         tail = (f", {len(ok)} without breaking a holding claim ({', '.join(ok[:6])})" if ok
                 else (", each breaking a holding claim" if n else ""))
         parts.append(f"{k}: {n} changes flip it{tail}.")
-    parts.append("(Holding claims re-checked: the operating points'; the sweeps' are not rerun per change.)")
+    sw = f.get("sweep_search")
+    if sw:
+        n_fin = sum(len(c.get("finalists", [])) for c in f["claims"].values() if c.get("search") == "sweeps")
+        parts.append(f"Sweep claims (gearbox-cosim forensics --sweeps, {sw['wall_s']['total']:.0f} s): a "
+                     f"screen ({sw['screen']}), then the full quick sweep for {n_fin} finalists "
+                     f"({sw['finalists']} per claim: those that pass the screen, then the nearest); a change "
+                     "that reproduces a sweep claim reruns the operating points and the sweeps of the "
+                     "holding claims.")
+    else:
+        parts.append("(Holding claims re-checked: the operating points'; the sweep claims are searched by "
+                     "`gearbox-cosim forensics --sweeps`.)")
     best: dict[str, list] = {}
     for k, c in f["claims"].items():
         for x in c.get("flips", []):
@@ -98,6 +200,10 @@ def forensics_summary(f: dict) -> str:
         parts.append(f"Most differing claims flipped by one change without breaking a holding "
                      f"operating-point claim: {top}, by " + "; ".join(
                          f"{ch} ({', '.join(v)})" for ch, v in best.items() if len(v) == top) + ".")
+    if sw:
+        flip, brk = ", ".join(sw["printed_flips"]) or "none", ", ".join(sw["printed_breaks"]) or "none"
+        parts.append(f"Printed equations on the quick sweeps: reproduce {flip} of the differing sweep "
+                     f"claims; break {brk} of the holding ones.")
     if "printed_breaks" in f:
         parts.append("Printed equations: reproduce " + (", ".join(f["printed_flips"]) or "none")
                      + " of the differing; break " + (", ".join(f["printed_breaks"]) or "none")
@@ -215,11 +321,13 @@ EVIDENCE = {"fig7a-peak": fig7_peak_evidence, "fig3a": twist_evidence, "fig7a-ju
 
 def cause(row, d: Data, scan=None, forensics: dict | None = None, beside: list | None = None) -> str:
     """The cause text of one row (empty for a reproduced claim); ``beside``: the claim's rows on
-    the studies run at an assumption's other value ({"label", "row"})."""
+    the studies run at an assumption's other value ({"label", "row"}); ``forensics``: also the
+    sweep scans (its ``sweep_scans``)."""
     if row.verdict == REPRODUCED:
         return ""
     cid = row.claim.id
     flips, margins = from_scans(cid, scan)
+    ss = from_sweep_scans(cid, (forensics or {}).get("sweep_scans"))
     parts = [f"{b['label']}: {b['row'].verdict} ({b['row'].outcome.measured})." for b in beside or []]
     if flips:
         parts.append("Scans: " + flips + ".")
@@ -232,7 +340,9 @@ def cause(row, d: Data, scan=None, forensics: dict | None = None, beside: list |
         m = row.outcome.margin
         if row.outcome.quantity and not math.isnan(m):
             parts.append(f"{row.outcome.quantity} = {_fmt(m)} (1 meets the paper's words)"
-                         + ("." if beside else "; no scan of its open conditions in this run."))
+                         + ("." if beside or ss else "; no scan of its open conditions in this run."))
+    if ss:
+        parts.append("Sweep scans: " + ss + ".")
     fx = from_forensics(cid, forensics)
     if fx:
         parts.append("Forensics: " + fx + ".")

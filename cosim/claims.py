@@ -320,23 +320,23 @@ CLAIMS: tuple[Claim, ...] = (
           f"std Fm ratio ≥ {ck.OBVIOUS} and impact II → III (one of them: partly)", T0),
     Claim("fig7a-peak", "3.2", "Fig. 7(a)", "the mesh frequency component reaches a response peak at "
           "ω = 330 rad/s", "sweep:fig7", _fig7_peak, f"largest f_m amplitude within ±{ck.PEAK_TOL:g} rad/s "
-          "of 330", W),
+          "of 330", W + T0),
     Claim("fig7a-jump", "3.2", "Fig. 7(a)", "the mesh frequency appears strongly jump discontinuous "
           "phenomena (165-330 rad/s)", "sweep:fig7", _fig7_jump,
           f"f_m amplitude up vs down at the same ω (both branches nT) differs by ≥ {ck.JUMP}x in 165-330",
-          W),
+          W + T0),
     Claim("fig7b", "3.2", "Fig. 7(b)", "motion classes over ω ∈ [50, 900] rad/s (range table)", "sweep:fig7",
-          _ranges("fig7"), "each paper range: ≥ 50 % of our points (both branches) in the paper's class"),
+          _ranges("fig7"), "each paper range: ≥ 50 % of our points (both branches) in the paper's class", T0),
     Claim("fig7-impacts", "3.2", "Fig. 7 / concl. (2)", "over the speed range single-sided and "
-          "double-sided impacts occur", "sweep:fig7", _fig7_impacts, "classes II and III both present"),
+          "double-sided impacts occur", "sweep:fig7", _fig7_impacts, "classes II and III both present", T0),
     Claim("fig11b", "3.3", "Fig. 11(b)", "motion classes over e_r ∈ [10, 500] µm (range table)",
           "sweep:fig11", _ranges("fig11"), "each paper range: ≥ 50 % of our points in the paper's class",
-          ER),
+          ER + T0),
     Claim("fig15b", "3.4", "Fig. 15(b)", "motion classes over T_dr ∈ [0, 900] N·m (range table)",
-          "sweep:fig15", _ranges("fig15"), "each paper range: ≥ 50 % of our points in the paper's class"),
+          "sweep:fig15", _ranges("fig15"), "each paper range: ≥ 50 % of our points in the paper's class", T0),
     Claim("fig15-impacts", "3.4", "Fig. 15 / concl. (4)", "with increasing T_dr: no impact, then "
           "single-sided, then double-sided impact", "sweep:fig15", _fig15_order,
-          "I, II, III all present, first occurrences in that order (ordered but incomplete: partly)"),
+          "I, II, III all present, first occurrences in that order (ordered but incomplete: partly)", T0),
 )
 BY_ID = {c.id: c for c in CLAIMS}
 

@@ -192,17 +192,17 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.sweeps or args.sweep_scans:
         from .forensics_sweeps import FINALISTS, search_sweeps
+        from .reproduce import make_plan
 
         ref = json.loads((run / "claims.json").read_text(encoding="utf-8"))
         f: dict = {"claims": {}}
         if args.sweep_scans:
-            from .reproduce import make_plan
             from .scans import scan_sweeps
 
             f["sweep_scans"] = scan_sweeps(make_plan(True), ref, Path(args.fmu), args.workers)
         if args.sweeps:
-            f.update(search_sweeps(run, ref, Path(args.fmu), args.workers, only=args.claims, limit=args.limit,
-                                   finalists=args.finalists or FINALISTS))
+            f.update(search_sweeps(run, ref, make_plan(True), Path(args.fmu), args.workers, only=args.claims,
+                                   limit=args.limit, finalists=args.finalists or FINALISTS))
         f = merge(old, f, sweeps=True)
         f.setdefault("variants", len(variants()))
         f.setdefault("choices", ref.get("choices", {}))

@@ -118,15 +118,32 @@ def _values(o: Outcome) -> dict:
     return {k: (v if isinstance(v, (str, bool, int)) else round(float(v), 4)) for k, v in o.values.items()}
 
 
-def search_sweeps(run_dir, ref: dict, fmu, workers: int = 2, progress: bool = True,
+def passes(e: dict) -> bool:
+    """A variant's screen entry passes its claim's screen (or, for the peak, the linear one)."""
+    return e.get("v") == REPRODUCED or e.get("linear_m", 0.0) >= 1.0
+
+
+def nearest(per: dict, n: int) -> list[str]:
+    """The ``n`` variants of a claim's screen entries ``per`` that pass or come closest: passing
+    first, then by the linear margin (the peak) or the screen's margin, then the mean share of a
+    range claim; variants with a failed point on the screen left out (they fail the full check)."""
+    def rank(lab):
+        e = per[lab]
+        return passes(e), e.get("linear_m", e["m"]), e["m"], e.get("x", {}).get("mean_share", 0.0)
+
+    cand = [lab for lab, e in per.items() if lab != "Table 1" and e["m"] is not None and not e.get("failed")]
+    return sorted(cand, key=rank, reverse=True)[:n]
+
+
+def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: bool = True,
                   only: list[str] | None = None, limit: int | None = None,
                   finalists: int = FINALISTS) -> dict:
     """The two-stage search for the sweep claims of the run ``ref`` (its claims.json) that are not
-    reproduced: the forensics.json entries (``claims``, ``sweep_search``)."""
+    reproduced, on the sweeps and settings of ``plan`` (the quick plan,
+    :func:`cosim.reproduce.make_plan`): the forensics.json entries (``claims``, ``sweep_search``)."""
     import xarray as xr
 
     from .executor import Executor
-    from .reproduce import make_plan
     from .scans import primary_tasks, run_sweeps, study_sweeps
     from .sweep_tasks import close_runner
 
@@ -137,7 +154,6 @@ def search_sweeps(run_dir, ref: dict, fmu, workers: int = 2, progress: bool = Tr
     holding = {k for k, v in verdict.items() if v == REPRODUCED}
     targets = [k for k, v in verdict.items() if v != REPRODUCED and (only is None or k in only)]
     by_fig = figure_claims(targets)
-    plan = make_plan(True)
     sps = study_sweeps(plan, choice)
     full_st = dataclasses.replace(plan.sweep_settings, backend="library")
     scr_st = dataclasses.replace(full_st, n_poincare=SCREEN_PERIODS, lle_periods=0)
@@ -170,18 +186,7 @@ def search_sweeps(run_dir, ref: dict, fmu, workers: int = 2, progress: bool = Tr
                 e["linear_peak"] = w
                 e["linear_m"] = round(15.0 / max(abs(w - 330.0), 1e-9), 4)
         # 2. the full quick sweep of each claim's finalists
-        pick: dict[str, list[str]] = {}
-        for k, per in screened.items():
-            cand = [lab for lab in per if lab != "Table 1" and per[lab]["m"] is not None
-                    and not per[lab].get("failed")]  # a point that fails on the screen fails the check
-
-            def rank(lab, per=per):
-                e = per[lab]
-                passed = e["v"] == REPRODUCED or e.get("linear_m", 0.0) >= 1.0
-                tie = e.get("x", {}).get("mean_share", 0.0)
-                return (passed, e.get("linear_m", e["m"]), e["m"], tie)
-
-            pick[k] = sorted(cand, key=rank, reverse=True)[:finalists]
+        pick = {k: nearest(per, finalists) for k, per in screened.items()}
         chs = dict(vs)
         todo = {(lab, f) for f, ks in by_fig.items() for k in ks for lab in pick[k]}
         todo |= {("printed", f) for f in sps}

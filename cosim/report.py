@@ -247,6 +247,8 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
     saved = {}
     if scan is None and (out / "scans.json").exists():  # a report rebuilt from an earlier run's data
         saved = json.loads((out / "scans.json").read_text(encoding="utf-8"))
+    if scan is None and saved.get("scans") and all("raw" in e for e in saved["scans"]):
+        scan = sc.ScanResult.from_table(saved)  # the causes quote the scans' margins
     choice = scan.choice if scan is not None else saved.get("choices", {})
     how = scan.how if scan is not None else saved.get("how", {})
     d = Data(cases, sweeps, spectrum_signal=choice.get("spectrum_signal", "x1"),
@@ -287,6 +289,7 @@ def write_report(cases: dict[str, xr.Dataset], sweeps: dict[str, xr.Dataset], me
         "scan_png": _b64(scan_png) if scan_png else None,
         "beside": beside,
         "forensics": forensics,
+        "sweep_search": causes.sweep_rows(forensics),
         "tables": sweep_tables(sweeps),
         "figures": [(k, _b64(figs[k])) for k in sorted(
             figs, key=lambda s: int("".join(ch for ch in s if ch.isdigit()) or 0))],

@@ -102,6 +102,26 @@ class ScanResult:
     def decide(self, name: str) -> None:
         self.choice[name], self.how[name] = choose(BY_NAME[name], self.held.get(name, {}))
 
+    @classmethod
+    def from_table(cls, saved: dict) -> ScanResult:
+        """The scans of an earlier run from its scans.json (:func:`table`, ``choices``, ``how``):
+        the rows carry each claim's verdict and margin (a report rebuilt from saved data)."""
+        from .checks import Outcome
+
+        res = cls(how=dict(saved.get("how", {})))
+        for e in saved.get("scans", []):
+            if "raw" not in e:  # written before the margins were kept
+                continue
+            name, v = e["assumption"], e["raw"]
+            rows = [cl.Row(cl.BY_ID[k], Outcome(verdict, "", {}, float(e["margins"].get(k, float("nan")))))
+                    for k, verdict in e["verdicts"].items() if k in cl.BY_ID]
+            res.rows.setdefault(name, {})[v] = rows
+            res.held.setdefault(name, {})[v] = holding(rows)
+        for name, c in saved.get("choices", {}).items():
+            match = [v for v in res.rows.get(name, {}) if str(v) == str(c)]  # choices are saved as str(v)
+            res.choice[name] = match[0] if match else c
+        return res
+
 
 def case_task(plan, name: str, st: Settings, t_tr: float, init: str = "equilibrium",
               rpm: float | None = None) -> CaseTask:
@@ -303,7 +323,9 @@ def table(res: ScanResult) -> list[dict]:
         if a.name not in res.rows:
             continue
         for v, rows in res.rows[a.name].items():
-            out.append({"assumption": a.name, "value": a.label(v), "chosen": v == res.choice.get(a.name),
-                        "holding": res.held[a.name][v], "of": len(rows),
-                        "verdicts": {r.claim.id: r.verdict for r in rows}})
+            out.append({"assumption": a.name, "value": a.label(v), "raw": v,
+                        "chosen": v == res.choice.get(a.name), "holding": res.held[a.name][v],
+                        "of": len(rows),
+                        "verdicts": {r.claim.id: r.verdict for r in rows},
+                        "margins": {r.claim.id: float(r.outcome.margin) for r in rows}})
     return out
