@@ -73,14 +73,16 @@ ASSUMPTIONS: tuple[Assumption, ...] = (
         "the transient discarded before the recorded periods of an operating point",
         "not stated anywhere in the paper",
         1.5, (0.5, 1.5, 3.0, 6.0), "s", "cases", ALL_CASES,
-        "the prior is the run's own setting (1.5 s quick, 3 s full)",
+        "the prior is the run's own setting (1.5 s quick, 3 s full); on the sweeps (every point's "
+        "transient) by `gearbox-cosim forensics --sweep-scans`",
     ),
     Assumption(
         "initial_state",
         "the initial state of an operating point",
         "not stated anywhere in the paper",
         "equilibrium", tuple(INITIAL_STATES), "", "cases", ALL_CASES,
-        "; ".join(f"{k}: {v}" for k, v in INITIAL_STATES.items()),
+        "; ".join(f"{k}: {v}" for k, v in INITIAL_STATES.items())
+        + "; on the sweeps (each chunk's first point) by `gearbox-cosim forensics --sweep-scans`",
     ),
 )
 BY_NAME = {a.name: a for a in ASSUMPTIONS}

@@ -112,12 +112,13 @@ def _sweep_forensics(cid: str, f: dict) -> str:
 
     scr = f.get("screen", {})
     var = {k: e for k, e in scr.items() if k != "Table 1"}
-    passed = [k for k, e in var.items() if passes(e)]
-    div = sum(e.get("m") is None for e in var.values())
+    ok = [k for k, e in var.items() if e.get("m") is not None and not e.get("failed")]
+    passed, div = [k for k in ok if passes(var[k])], len(var) - len(ok)
     base = scr.get("Table 1")
     near = ", ".join(f"{x['change']} ({screen_text(cid, x['screen'])})" for x in f.get("finalists", [])
                      if "screen" in x)
-    txt = (f"screen of {f['tried']} Table-1 changes on coarse sweeps: {len(passed)} pass it, {div} diverge"
+    txt = (f"screen of {f['tried']} Table-1 changes on coarse sweeps: {len(passed)} pass it, {div} diverge "
+           "or fail at a point"
            + (f" (Table 1 itself: {screen_text(cid, base)})" if base else "")
            + (f"; nearest: {near}" if near else ""))
     fin = [x for x in f.get("finalists", []) if "measured" in x]
@@ -239,10 +240,13 @@ def fig7_peak_evidence(d: Data) -> str:
                        for i in order)
     i330 = int(np.argmin(np.abs(w1 - 330.0)))
     i_pk = int(np.argmax(lin["δ"]))
+    i_p = int(np.argmin(np.abs(m.omega - 6554.5)))
+    rank = int(np.flatnonzero(np.argsort(-m.mesh_share) == i_p)[0]) + 1
+    named = (f"the mode nearest the paper's 6554.5 rad/s ({m.omega[i_p]:.1f} rad/s) ranks {rank} of "
+             f"{len(m.omega)} by its share")
     return (f"f_m amplitude peaks (nonlinear sweep, rad/s): {', '.join(parts)}; linear response "
             f"|·/e| peaks: {lin_pk}; at 330 rad/s |δ/e| is {lin['δ'][i330] / lin['δ'][i_pk]:.2f} of its "
-            f"peak. Mesh-compliance shares of the modes: {shares}: the mode the paper names "
-            f"(6554.5 rad/s) carries a small share, so its resonance at ω = 328 is no peak of ours")
+            f"peak. Mesh-compliance shares of the modes: {shares}; {named}")
 
 
 def twist_evidence(d: Data) -> str:
@@ -257,9 +261,11 @@ def twist_evidence(d: Data) -> str:
     p = params(ds)
     tw = ptp(ds.assign(tw=ds.theta_d - ds.theta_1), "tw")
     w = natural_frequencies(p)
+    t1 = ptp(ds, "theta_1")
+    w_e = float(w[w > 1][0])
     return (f"the input shaft's twist θd − θ1 is {tw * 1e3:.3g} mrad peak-to-peak against "
-            f"{ptp(ds, 'theta_1') * 1e3:.3g} mrad of θ1: at ω1 = {p.omega1:.0f} rad/s, far below the "
-            f"first elastic mode ({w[w > 1][0]:.0f} rad/s), θd and θ1 move together")
+            f"{t1 * 1e3:.3g} mrad of θ1 ({tw / t1:.2f} of it) at ω1 = {p.omega1:.0f} rad/s, "
+            f"{w_e / p.omega1:.3g} times below the first elastic mode ({w_e:.0f} rad/s)")
 
 
 def jump_evidence(d: Data) -> str:
@@ -309,9 +315,13 @@ def no_impact_evidence(d: Data) -> str:
     b = float(ds.attrs.get("param.b", 40e-6))
     dmin = float(np.nanmin(ds.delta_min.values[:, i]))
     dmax = float(np.nanmax(ds.delta_max.values[:, i]))
-    return (f"at T_dr = {ds.value.values[i]:g} N·m δ stays in [{dmin * 1e6:.1f}, {dmax * 1e6:.1f}] µm with "
-            f"b = {b * 1e6:.0f} µm: the mean torque keeps the drive flanks in contact (δ > b), which the "
-            "paper's definition counts as class II, so class I needs δmax < b and cannot occur under load")
+    imp = ", ".join(sorted(set(str(x) for x in ds.impact.values.ravel())))
+    txt = (f"at the lowest T_dr ({ds.value.values[i]:g} N·m) δ stays in [{dmin * 1e6:.1f}, "
+           f"{dmax * 1e6:.1f}] µm with b = {b * 1e6:.0f} µm; impact classes over the sweep: {imp}")
+    if dmin > b:
+        txt += (": the drive flanks never separate there (δmin > b), which the paper's definition counts as "
+                "class II; class I needs δmax < b")
+    return txt
 
 
 EVIDENCE = {"fig7a-peak": fig7_peak_evidence, "fig3a": twist_evidence, "fig7a-jump": jump_evidence,
