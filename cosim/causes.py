@@ -64,7 +64,16 @@ def from_sweep_scans(cid: str, sweep_scans: dict | None) -> str:
 
 
 def screen_text(cid: str, e: dict) -> str:
-    """One variant's numbers on the sweep screen of claim ``cid`` (:mod:`cosim.forensics_sweeps`)."""
+    """One variant's numbers on the sweep screen of claim ``cid`` (:mod:`cosim.forensics_sweeps`),
+    and on the refined screen where it had one."""
+    txt = _screen_numbers(cid, e)
+    r = e.get("refined")
+    if r:
+        txt += "; refined: " + _screen_numbers(cid, r)
+    return txt
+
+
+def _screen_numbers(cid: str, e: dict) -> str:
     if e.get("m") is None:
         return "diverged"
     x = e.get("x", {})
@@ -98,6 +107,8 @@ def sweep_rows(forensics: dict | None, n_near: int = 5) -> dict | None:
         rows.append({
             "id": k, "tried": f["tried"], "base": screen_text(k, f["screen"].get("Table 1", {"m": None})),
             "passed": sum(passes(var[lab]) for lab in ok), "diverged": len(var) - len(ok),
+            "relaxed": sum(passes(var[lab], refined=False) for lab in ok),
+            "refined": forensics["sweep_search"].get("refined", {}).get(k),
             "nearest": "; ".join(f"{lab}: {screen_text(k, var[lab])}" for lab in nearest(var, n_near)),
             "finalists": "; ".join(fin),
             "flips": "; ".join(f"{x['change']} ({', '.join(x['breaks']) or 'breaks none'})"
@@ -117,8 +128,10 @@ def _sweep_forensics(cid: str, f: dict) -> str:
     base = scr.get("Table 1")
     near = ", ".join(f"{x['change']} ({screen_text(cid, x['screen'])})" for x in f.get("finalists", [])
                      if "screen" in x)
-    txt = (f"screen of {f['tried']} Table-1 changes on coarse sweeps: {len(passed)} pass it, {div} diverge "
-           "or fail at a point"
+    relaxed = sum(passes(var[k], refined=False) for k in ok)
+    txt = (f"screen of {f['tried']} Table-1 changes on coarse sweeps: {relaxed} pass it"
+           + (f" ({len(passed)} of them the refined screen)" if relaxed != len(passed) else "")
+           + f", {div} diverge or fail at a point"
            + (f" (Table 1 itself: {screen_text(cid, base)})" if base else "")
            + (f"; nearest: {near}" if near else ""))
     fin = [x for x in f.get("finalists", []) if "measured" in x]
@@ -183,8 +196,10 @@ def forensics_summary(f: dict) -> str:
     sw = f.get("sweep_search")
     if sw:
         n_fin = sum(len(c.get("finalists", [])) for c in f["claims"].values() if c.get("search") == "sweeps")
-        parts.append(f"Sweep claims (gearbox-cosim forensics --sweeps, {sw['wall_s']['total']:.0f} s): a "
-                     f"screen ({sw['screen']}), then the full quick sweep for {n_fin} finalists "
+        was = (f"; the screen reused from an earlier run of {sw['reused_wall_s']['total']:.0f} s"
+               if "reused_wall_s" in sw else "")
+        parts.append(f"Sweep claims (gearbox-cosim forensics --sweeps, {sw['wall_s']['total']:.0f} s{was}): "
+                     f"a screen ({sw['screen']}), then the full quick sweep for {n_fin} finalists "
                      f"({sw['finalists']} per claim: those that pass the screen, then the nearest); a change "
                      "that reproduces a sweep claim reruns the operating points and the sweeps of the "
                      "holding claims.")

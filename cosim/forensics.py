@@ -202,7 +202,7 @@ def main(args: argparse.Namespace) -> int:
             f["sweep_scans"] = scan_sweeps(make_plan(True), ref, Path(args.fmu), args.workers)
         if args.sweeps:
             f.update(search_sweeps(run, ref, make_plan(True), Path(args.fmu), args.workers, only=args.claims,
-                                   limit=args.limit, finalists=args.finalists or FINALISTS))
+                                   limit=args.limit, finalists=args.finalists or FINALISTS, previous=old))
         f = merge(old, f, sweeps=True)
         f.setdefault("variants", len(variants()))
         f.setdefault("choices", ref.get("choices", {}))

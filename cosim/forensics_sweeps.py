@@ -118,8 +118,42 @@ def _values(o: Outcome) -> dict:
     return {k: (v if isinstance(v, (str, bool, int)) else round(float(v), 4)) for k, v in o.values.items()}
 
 
-def passes(e: dict) -> bool:
-    """A variant's screen entry passes its claim's screen (or, for the peak, the linear one)."""
+def refine_grid(cid: str, sp, base) -> tuple[tuple, list]:
+    """Where the relaxed screen of ``cid`` is loose, the part of the quick grid (of the sweep
+    ``sp``) its check needs: the jump's 165-330 rad/s; a range claim's paper ranges that the run's
+    own sweep ``base`` fails. Returns (values, those ranges)."""
+    v = np.asarray(sp.values, float)
+    if cid == "fig7a-jump":
+        return tuple(v[(v >= 165 - 1e-9) & (v <= 330 + 1e-9)]), []
+    ranges, factor, _, _ = cl.SWEEP_RANGES[RANGE_CLAIMS[cid]]
+    bad = [rg for rg, r in zip(ranges, cl.range_table(base, ranges, factor), strict=True)
+           if r["n"] and r["share"] < 0.5]
+    sel = np.zeros(v.size, bool)
+    for lo, hi, _, _ in bad:
+        sel |= (v * factor >= lo - 1e-9) & (v * factor <= hi + 1e-9)
+    return tuple(v[sel]), bad
+
+
+def refined_check(cid: str, ds, sig: str, bad: list) -> Outcome:
+    """``cid`` on the refined screen's sweep: the jump's own check; a range claim's ranges ``bad``
+    (those the run fails), each needing a matching majority as in the claim."""
+    if cid == "fig7a-jump":
+        return check(cid, ds, sig, screen=False)
+    rows = [r for r in cl.range_table(ds, bad, cl.SWEEP_RANGES[RANGE_CLAIMS[cid]][1]) if r["n"]]
+    n_ok = sum(r["share"] >= 0.5 for r in rows)
+    mean = float(np.mean([r["share"] for r in rows])) if rows else 0.0
+    return Outcome(REPRODUCED if rows and n_ok == len(rows) else PARTLY,
+                   f"{n_ok} of the run's {len(rows)} failing ranges matched at the quick record "
+                   f"(share {mean:.2f})",
+                   {"ranges_ok": n_ok, "ranges": len(rows), "mean_share": mean}, n_ok / max(len(rows), 1),
+                   "the share of the run's failing ranges matched")
+
+
+def passes(e: dict, refined: bool = True) -> bool:
+    """A variant's screen entry passes its claim's screen (or, for the peak, the linear one; where
+    the claim had the refined screen and ``refined``, that one)."""
+    if refined and "refined" in e:
+        return e["refined"]["v"] == REPRODUCED
     return e.get("v") == REPRODUCED or e.get("linear_m", 0.0) >= 1.0
 
 
@@ -129,22 +163,49 @@ def nearest(per: dict, n: int) -> list[str]:
     range claim; variants with a failed point on the screen left out (they fail the full check)."""
     def rank(lab):
         e = per[lab]
-        return passes(e), e.get("linear_m", e["m"]), e["m"], e.get("x", {}).get("mean_share", 0.0)
+        r = e.get("refined", {})
+        rm = r.get("m")
+        return (passes(e), -2.0 if rm is None else _key(rm), r.get("x", {}).get("mean_share", 0.0),
+                e.get("linear_m", e["m"]), e["m"], e.get("x", {}).get("mean_share", 0.0))
 
     cand = [lab for lab, e in per.items() if lab != "Table 1" and e["m"] is not None and not e.get("failed")]
     return sorted(cand, key=rank, reverse=True)[:n]
 
 
+def _reusable(previous: dict | None, scr_st, choice: dict, labels: set, by_fig: dict) -> dict:
+    """The claims of an earlier forensics.json whose sweep screen this search can reuse: {claim:
+    entry}, and "_printed" (printed breaks, flips) when its printed equations were swept."""
+    info = (previous or {}).get("sweep_search")
+    if not info or info.get("screen_settings") != scr_st.as_dict() or previous.get("choices") != choice:
+        return {}
+    out = {}
+    for f, ks in by_fig.items():
+        if info.get("grids", {}).get(f) != list(SCREEN_GRIDS[f]):
+            continue
+        for k in ks:
+            c = previous.get("claims", {}).get(k, {})
+            if c.get("search") == "sweeps" and set(c.get("screen", {})) == labels:
+                out[k] = c
+    if "printed_breaks" in info:
+        out["_printed"] = (info["printed_breaks"], info["printed_flips"])
+    return out
+
+
 def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: bool = True,
                   only: list[str] | None = None, limit: int | None = None,
-                  finalists: int = FINALISTS) -> dict:
+                  finalists: int = FINALISTS, previous: dict | None = None) -> dict:
     """The two-stage search for the sweep claims of the run ``ref`` (its claims.json) that are not
     reproduced, on the sweeps and settings of ``plan`` (the quick plan,
-    :func:`cosim.reproduce.make_plan`): the forensics.json entries (``claims``, ``sweep_search``)."""
+    :func:`cosim.reproduce.make_plan`): the forensics.json entries (``claims``, ``sweep_search``).
+
+    ``previous``: an earlier forensics.json of the same run; its screen (same settings, grids,
+    conditions and variants), its finalists' full checks and the printed equations' are reused,
+    so that a rerun computes only what changed (e.g. a refined screen, more finalists)."""
     import xarray as xr
 
     from .executor import Executor
     from .scans import primary_tasks, run_sweeps, study_sweeps
+    from .sweep_result import SweepResult
     from .sweep_tasks import close_runner
 
     t0 = time.perf_counter()
@@ -161,12 +222,16 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
     prim = primary_tasks(plan, choice, plan.case_settings.t_transient)
     base_cases = {p.stem[5:]: xr.load_dataset(p) for p in sorted((run_dir / "data").glob("case_*.nc"))}
     wall = {}
+    prev = _reusable(previous, scr_st, choice, {lab for lab, _ in vs}, by_fig)
     with Executor(workers) as pool:
         # 1. the screen: every variant, one coarse sweep per figure
-        jobs = [((lab, f), sps[f], SCREEN_GRIDS[f], ch, scr_st, 1, None) for lab, ch in vs for f in by_fig]
+        jobs = [((lab, f), sps[f], SCREEN_GRIDS[f], ch, scr_st, 1, None) for lab, ch in vs for f in by_fig
+                if not all(k in prev for k in by_fig[f])]
         scr = run_sweeps(pool, jobs, progress, "sweep forensics: screen")
         wall["screen"] = time.perf_counter() - t0
-        screened: dict[str, dict] = {k: {} for fig in by_fig.values() for k in fig}
+        screened: dict[str, dict] = {k: {lab: {n: x for n, x in e.items() if n != "refined"}
+                                         for lab, e in prev[k]["screen"].items()} if k in prev else {}
+                                     for fig in by_fig.values() for k in fig}
         for (lab, f), ds in scr.items():
             for k in by_fig[f]:
                 if ds is None:
@@ -185,20 +250,55 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
                     continue
                 e["linear_peak"] = w
                 e["linear_m"] = round(15.0 / max(abs(w - 330.0), 1e-9), 4)
+        # 1b. where more variants pass the relaxed screen than there are finalists: the refined
+        # screen of those passers (the needed part of the quick grid at the quick record, no LLE)
+        ref_st = dataclasses.replace(full_st, lle_periods=0)
+        base_sw = {}
+        for p in sorted((run_dir / "data").glob("sweep_*.nc")):
+            ds = SweepResult.load(p).along()
+            base_sw[ds.attrs.get("figure", "")] = ds
+        refine = {}
+        for k, per in screened.items():
+            ok = [lab for lab in nearest(per, len(per)) if passes(per[lab])]
+            f = cl.BY_ID[k].study.split(":")[1]
+            if len(ok) > finalists and (k == "fig7a-jump" or k in RANGE_CLAIMS) and f in base_sw:
+                vals, bad = refine_grid(k, sps[f], base_sw[f])
+                if vals:
+                    refine[k] = (ok, vals, bad)
+        jobs = [((lab, k), sps[cl.BY_ID[k].study.split(":")[1]], vals, dict(vs)[lab], ref_st, 1, None)
+                for k, (ok, vals, _) in refine.items() for lab in ok]
+        rs = run_sweeps(pool, jobs, progress, "sweep forensics: refined screen")
+        for (lab, k), ds in rs.items():
+            e = screened[k][lab]
+            if ds is None or ds.attrs.get("failed_points"):
+                e["refined"] = {"m": None, "v": "diverged"}
+                continue
+            o = refined_check(k, ds, sig, refine[k][2])
+            e["refined"] = {"m": round(_key(o.margin), 4), "v": o.verdict, "x": _values(o)}
+        wall["refined"] = time.perf_counter() - t0 - wall["screen"]
         # 2. the full quick sweep of each claim's finalists
         pick = {k: nearest(per, finalists) for k, per in screened.items()}
         chs = dict(vs)
-        todo = {(lab, f) for f, ks in by_fig.items() for k in ks for lab in pick[k]}
-        todo |= {("printed", f) for f in sps}
+        old_fin = {k: {x["change"]: x for x in prev[k].get("finalists", []) if "verdict" in x}
+                   for k in prev if not k.startswith("_")}
+        todo = {(lab, f) for f, ks in by_fig.items() for k in ks for lab in pick[k]
+                if lab not in old_fin.get(k, {})}
+        p_old = all(k in prev and "printed" in prev[k] for k in screened) and prev.get("_printed")
+        if not p_old:
+            todo |= {("printed", f) for f in sps}
         jobs = [(key, sps[key[1]], sps[key[1]].values, chs.get(key[0], {}), full_st, plan.n_chunks,
                  {"equations": "printed"} if key[0] == "printed" else None) for key in sorted(todo)]
         full = run_sweeps(pool, jobs, progress, "sweep forensics: finalists' quick sweeps")
-        wall["full"] = time.perf_counter() - t0 - wall["screen"]
+        wall["full"] = time.perf_counter() - t0 - wall["screen"] - wall["refined"]
         flips: dict[str, list] = {k: [] for k in screened}
         fin: dict[str, list] = {k: [] for k in screened}
         for k in screened:
             f = cl.BY_ID[k].study.split(":")[1]
             for lab in pick[k]:
+                if lab in old_fin.get(k, {}):  # the earlier run's full check of this finalist
+                    fin[k].append({**old_fin[k][lab], "screen": screened[k][lab]})
+                    flips[k] += [dict(x) for x in prev[k].get("flips", []) if x["change"] == lab]
+                    continue
                 ds = full[(lab, f)]
                 if ds is None:
                     fin[k].append({"change": lab, "verdict": "diverged"})
@@ -210,7 +310,7 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
                 if o.verdict == REPRODUCED:
                     flips[k].append({"change": lab, "measured": o.measured})
         # 3. what each flipping change breaks among the holding claims
-        flipping = sorted({x["change"] for v in flips.values() for x in v})
+        flipping = sorted({x["change"] for v in flips.values() for x in v if "breaks" not in x})
         hold_figs = sorted(figure_claims(holding))
         jobs = [((lab, f), sps[f], sps[f].values, chs[lab], full_st, plan.n_chunks, None)
                 for lab in flipping for f in hold_figs if (lab, f) not in full]
@@ -230,14 +330,14 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
             broken[lab] = sorted(r.claim.id for r in rows
                                  if r.claim.id in holding and r.verdict != REPRODUCED)
         # the printed equations on the three sweeps (its operating points: the point forensics)
-        p_rows = {r.claim.id: r for r in cl.evaluate(Data(base_cases, {
+        p_rows = {} if p_old else {r.claim.id: r for r in cl.evaluate(Data(base_cases, {
             f: full[("printed", f)] for f in sps if full[("printed", f)] is not None},
             spectrum_signal=ssig, waterfall_signal=sig)) if r.claim.study.startswith("sweep:")}
     close_runner()
     out_claims = {}
     for k in screened:
         for x in flips[k]:
-            x["breaks"] = broken[x["change"]]
+            x.setdefault("breaks", broken.get(x["change"], []))
         c = {"tried": len(vs) - 1, "search": "sweeps", "screen": screened[k], "finalists": fin[k],
              "flips": flips[k]}
         if not flips[k]:
@@ -247,6 +347,8 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
                 c["best"] = {"change": b["change"], "margin": b["margin"], "measured": b["measured"]}
         if k in p_rows:
             c["printed"] = {"verdict": p_rows[k].verdict, "measured": p_rows[k].outcome.measured}
+        elif p_old:
+            c["printed"] = prev[k]["printed"]
         out_claims[k] = c
     ok = {k for k, r in p_rows.items() if r.verdict == REPRODUCED}
     info = {
@@ -256,13 +358,26 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
                    "record is compatible with chaotic and quasi-periodic); the Fig. 7(a) peak also "
                    "linearly"),
         "grids": {f: list(SCREEN_GRIDS[f]) for f in by_fig},
+        "refined": {k: {"passers": len(ok), "values": list(vals),
+                        "ranges": [f"{lo:g}-{hi:g}" for lo, hi, _, _ in bad]}
+                    for k, (ok, vals, bad) in refine.items()},
         "screen_settings": scr_st.as_dict(), "check_settings": full_st.as_dict(), "finalists": finalists,
         "sweeps": {"screen": len(scr), "full": len(full)},
         "diverged": {f: sorted(lab for (lab, g), ds in scr.items() if g == f and ds is None) for f in by_fig},
         "failed_points": {f: {lab: x.attrs["failed_points"] for (lab, g), x in scr.items()
                               if g == f and x is not None and x.attrs.get("failed_points")} for f in by_fig},
-        "printed_breaks": sorted(k for k in p_rows if k in holding and k not in ok),
-        "printed_flips": sorted(k for k in ok if k not in holding),
+        "printed_breaks": prev["_printed"][0] if p_old else sorted(k for k in p_rows
+                                                                   if k in holding and k not in ok),
+        "printed_flips": prev["_printed"][1] if p_old else sorted(k for k in ok if k not in holding),
+        "reused": sorted(k for k in prev if not k.startswith("_")),
         "wall_s": {**wall, "total": time.perf_counter() - t0},
     }
+    if prev:  # the reused screen's counts, and its cost beside this run's
+        was = previous["sweep_search"]
+        for f in by_fig:
+            if all(k in prev for k in by_fig[f]):
+                info["diverged"][f] = was["diverged"].get(f, [])
+                info["failed_points"][f] = was["failed_points"].get(f, {})
+        info["reused_wall_s"] = was["wall_s"]
+        info["sweeps"]["reused screen"] = was["sweeps"]["screen"]
     return {"claims": out_claims, "sweep_search": info}

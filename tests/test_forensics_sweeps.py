@@ -137,3 +137,24 @@ def test_claims_read_from_sweeps_name_the_transient_and_initial_state():
     for c in cl.CLAIMS:
         if c.study.startswith("sweep:"):
             assert {"transient", "initial_state"} <= set(c.assumptions), c.id
+
+
+def test_an_earlier_screen_is_reused_only_with_the_same_settings_grids_and_variants():
+    import dataclasses
+
+    from cosim.forensics_sweeps import SCREEN_PERIODS, _reusable
+    from cosim.reproduce import make_plan
+
+    st = dataclasses.replace(make_plan(True).sweep_settings, backend="library", n_poincare=SCREEN_PERIODS,
+                             lle_periods=0)
+    choice = {"er_speed": "650.0"}
+    entry = {"search": "sweeps", "screen": {"Table 1": {}, "a": {}}, "printed": {"verdict": "partly"}}
+    prev = {"choices": choice, "claims": {"fig7b": entry},
+            "sweep_search": {"screen_settings": st.as_dict(), "grids": {"fig7": list(SCREEN_GRIDS["fig7"])},
+                             "printed_breaks": [], "printed_flips": []}}
+    got = _reusable(prev, st, choice, {"Table 1", "a"}, {"fig7": ["fig7b"]})
+    assert got["fig7b"] is entry and got["_printed"] == ([], [])
+    assert "fig7b" not in _reusable(prev, st, choice, {"Table 1", "a", "b"}, {"fig7": ["fig7b"]})
+    assert _reusable(prev, dataclasses.replace(st, n_poincare=30), choice, {"Table 1", "a"},
+                     {"fig7": ["fig7b"]}) == {}
+    assert _reusable(prev, st, {"er_speed": "500.0"}, {"Table 1", "a"}, {"fig7": ["fig7b"]}) == {}
