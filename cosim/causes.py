@@ -81,7 +81,8 @@ def _screen_numbers(cid: str, e: dict) -> str:
         lin = f", linear {e['linear_peak']:g}" if "linear_peak" in e else ""
         return f"peak {x.get('omega_peak', float('nan')):g}{lin} rad/s"
     if cid == "fig7a-jump":
-        return f"ratio {x.get('ratio_max', float('nan')):.2f} at {x.get('at', float('nan')):g} rad/s"
+        at = f" at {x['at']:g} rad/s" if math.isfinite(x.get("at", float("nan"))) else ""
+        return f"ratio {x.get('ratio_max', float('nan')):.2f}{at}"
     if "ranges_ok" in x:
         return f"{x['ranges_ok']}/{x['ranges']} ranges, share {x['mean_share']:.2f}"
     if "present" in x:

@@ -203,6 +203,11 @@ def main(args: argparse.Namespace) -> int:
         if args.sweeps:
             f.update(search_sweeps(run, ref, make_plan(True), Path(args.fmu), args.workers, only=args.claims,
                                    limit=args.limit, finalists=args.finalists or FINALISTS, previous=old))
+        if args.claims and old and "sweep_search" in old and "sweep_search" in f:  # a rerun of some claims
+            new = f["sweep_search"]
+            f["sweep_search"] = {**old["sweep_search"], "reruns": old["sweep_search"].get("reruns", []) + [
+                {"claims": args.claims, "finalists": new["finalists"], "sweeps": new["sweeps"],
+                 "wall_s": new["wall_s"], "refined": new.get("refined", {})}]}
         f = merge(old, f, sweeps=True)
         f.setdefault("variants", len(variants()))
         f.setdefault("choices", ref.get("choices", {}))

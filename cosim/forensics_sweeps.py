@@ -229,9 +229,8 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
                 if not all(k in prev for k in by_fig[f])]
         scr = run_sweeps(pool, jobs, progress, "sweep forensics: screen")
         wall["screen"] = time.perf_counter() - t0
-        screened: dict[str, dict] = {k: {lab: {n: x for n, x in e.items() if n != "refined"}
-                                         for lab, e in prev[k]["screen"].items()} if k in prev else {}
-                                     for fig in by_fig.values() for k in fig}
+        screened: dict[str, dict] = {k: {lab: dict(e) for lab, e in prev[k]["screen"].items()} if k in prev
+                                     else {} for fig in by_fig.values() for k in fig}
         for (lab, f), ds in scr.items():
             for k in by_fig[f]:
                 if ds is None:
@@ -259,14 +258,14 @@ def search_sweeps(run_dir, ref: dict, plan, fmu, workers: int = 2, progress: boo
             base_sw[ds.attrs.get("figure", "")] = ds
         refine = {}
         for k, per in screened.items():
-            ok = [lab for lab in nearest(per, len(per)) if passes(per[lab])]
+            ok = [lab for lab in nearest(per, len(per)) if passes(per[lab], refined=False)]
             f = cl.BY_ID[k].study.split(":")[1]
             if len(ok) > finalists and (k == "fig7a-jump" or k in RANGE_CLAIMS) and f in base_sw:
                 vals, bad = refine_grid(k, sps[f], base_sw[f])
                 if vals:
                     refine[k] = (ok, vals, bad)
         jobs = [((lab, k), sps[cl.BY_ID[k].study.split(":")[1]], vals, dict(vs)[lab], ref_st, 1, None)
-                for k, (ok, vals, _) in refine.items() for lab in ok]
+                for k, (ok, vals, _) in refine.items() for lab in ok if "refined" not in screened[k][lab]]
         rs = run_sweeps(pool, jobs, progress, "sweep forensics: refined screen")
         for (lab, k), ds in rs.items():
             e = screened[k][lab]
