@@ -158,3 +158,21 @@ def test_an_earlier_screen_is_reused_only_with_the_same_settings_grids_and_varia
     assert _reusable(prev, dataclasses.replace(st, n_poincare=30), choice, {"Table 1", "a"},
                      {"fig7": ["fig7b"]}) == {}
     assert _reusable(prev, st, {"er_speed": "500.0"}, {"Table 1", "a"}, {"fig7": ["fig7b"]}) == {}
+
+
+def test_saved_scans_rebuild_the_causes_of_a_report_only_run():
+    """scans.json keeps each claim's margin, so a report rebuilt from saved data quotes the scans."""
+    from cosim.causes import from_scans
+    from cosim.checks import DIFFERS, Outcome
+    from cosim.scans import ScanResult, table
+
+    res = ScanResult()
+    for v, m in ((0.5, 0.4), (1.5, 0.7), (3.0, 1.2)):
+        row = cl.Row(cl.BY_ID["fig3a"], Outcome(REPRODUCED if m >= 1 else DIFFERS, "", {}, m))
+        res.record("transient", v, [row])
+    res.choice["transient"], res.how["transient"] = 1.5, "test"
+    saved = json.loads(json.dumps({"choices": {"transient": "1.5"}, "how": res.how, "scans": table(res)}))
+    back = ScanResult.from_table(saved)
+    assert back.choice["transient"] == 1.5 and back.held == res.held
+    assert from_scans("fig3a", back) == from_scans("fig3a", res)
+    assert "3 s" in from_scans("fig3a", back)[0]
