@@ -115,7 +115,14 @@ def fields(spectra: list[str] | tuple[str, ...] = ()) -> dict[str, Field]:
 
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write ``ds`` as netCDF-4 (h5netcdf) to ``path``, atomically (temporary file, fsync, rename)."""
+    """Write ``ds`` as netCDF-4 (h5netcdf) to ``path``, atomically (temporary file, fsync, rename).
+
+    Boolean attributes (e.g. settings flags), which netCDF cannot hold, are written as 0 / 1."""
+    ds = ds.copy()
+    for attrs in [ds.attrs] + [ds[v].attrs for v in ds.variables]:
+        for k, v in attrs.items():
+            if isinstance(v, (bool, np.bool_)):
+                attrs[k] = int(v)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
