@@ -46,7 +46,6 @@ from .shooting import (
     ShootingMap,
     floquet,
     shooting_jacobian,
-    summarise,
     test_functions,
 )
 
@@ -58,14 +57,21 @@ class ContinuationSettings:
     h0: float = 0.5
     h_min: float = 1e-3
     h_max: float = 15.0
-    tol: float = 1e-9  # |G| at convergence, relative to |X| (at least 1 backlash unit)
-    max_iter: int = 8
+    tol: float = 1e-8  # |G| at convergence, relative to |X| (at least 1 backlash unit)
+    max_iter: int = 12
+    refresh_at: int = 7  # corrector iteration at which the Jacobian is recomputed (16 + 1 runs)
+    grow_iter: int = 5  # the step grows after a correction in at most this many iterations
+    quadratic: bool = True  # predictor with the curvature from the last two tangents
+    min_turn_cos: float = 0.8  # a step whose tangent turns more (cos below this) is retried shorter
     max_points: int = 1000
     lam_scale: float | None = None  # σ (SI); default 1 % of the range
     events: tuple[str, ...] = ("LP", "PD", "NS", "GR")
-    stall_points: int = 600  # stop a branch that goes this many points without a new largest λ
-    stall_folds: int = 6  # ... or passes this many folds without one (a tangle of folds)
-    locate_iter: int = 8
+    stall_points: int = 80  # stop a branch that goes this many points without progress in λ
+    stall_folds: int = 4  # ... or passes this many folds without it (a tangle of folds)
+    stall_progress: float = 0.1  # progress: a new largest λ by at least this × σ
+    max_radius: float = 1e3  # stop where the largest multiplier's modulus exceeds this
+    locate_iter: int = 4
+    locate_tol: float = 1e-4  # a special point is located when its bracket is below this × the step
     samples_per_T: int = 320  # sampled run for the x1 extremes of each point (0: none)
 
 
@@ -180,8 +186,16 @@ class Continuation:
         )
         return Point(U.copy(), z, J, t, orbit, tests)
 
-    def _correct(self, P: Point, h: float, direction: np.ndarray | None = None, fix_lam: float | None = None):
+    def _correct(
+        self,
+        P: Point,
+        h: float,
+        direction: np.ndarray | None = None,
+        fix_lam: float | None = None,
+        curvature: np.ndarray | None = None,
+    ):
         """Corrector from P along ``direction`` (default its tangent) at arclength h, or at λ = fix_lam.
+        ``curvature`` (dt/ds from the last two points) adds h²/2 of it to the prediction.
 
         Returns (U, run, zT, iterations); raises ShootingError."""
         d = P.t if direction is None else direction
@@ -191,7 +205,7 @@ class Continuation:
             row = np.eye(len(U))[-1]
             rhs = lambda U_: U_[-1] - fix_lam / self.sigma  # noqa: E731
         else:
-            U = P.U + h * d
+            U = P.U + h * d if curvature is None else P.U + h * d + 0.5 * h * h * curvature
             row = d
             rhs = lambda U_: d @ (U_ - P.U) - h  # noqa: E731
         psi = P.z[14]
@@ -217,7 +231,7 @@ class Continuation:
             small = np.linalg.norm(dU) <= 1e-6 * max(1.0, np.linalg.norm(U))
             if np.linalg.norm(G2) <= self.st.tol * scale and small:
                 return U, r, zT, it
-            if it == 3:  # slow: the Jacobian moved (multipliers turn fast with λ at long periods)
+            if it == self.st.refresh_at:  # slow: the Jacobian moved (multipliers turn fast with λ)
                 A[:-1] = self._jac(U, psi, zT)[0]
             else:
                 y = H2 - H
@@ -228,19 +242,30 @@ class Continuation:
             f"{self.st.max_iter} iterations (|G| = {np.linalg.norm(H[:-1]):.3g} backlash units)"
         )
 
-    def _summarise(self, P: Point) -> None:
-        if self.st.samples_per_T:
-            summarise(self.pm, P.orbit, self.st.samples_per_T)
+    def _extremes(self, br: Branch, pending: list[tuple[int, Orbit, float | None]]) -> None:
+        """The x1 extremes of the branch's new points: one sampled run each, all at the end of
+        the branch (split over the workers when there are), so a step retried or a special point
+        located costs none."""
+        if not (self.st.samples_per_T and pending):
+            return
+        try:
+            ext = self.pm.x1_extremes([(o.p, o.y0, o.n, hm) for _, o, hm in pending], self.st.samples_per_T)
+        except (OrbitFMUError, RuntimeError) as exc:
+            br.messages.append(f"x1 extremes not computed: {exc}")
+            return
+        for (i, _, _), (hi, lo) in zip(pending, ext, strict=True):
+            br.x1_max[i], br.x1_min[i] = hi, lo
 
-    def _append(self, br: Branch, P: Point) -> None:
+    def _append(self, br: Branch, P: Point, pending: list) -> None:
         o = P.orbit
+        pending.append((len(br), o, self.pm.h_max(o.p)))
         f = o.floquet
         br.lam.append(self._lam(P.U))
         br.y0.append(o.y0.copy())
         br.delta_max.append(o.delta_max)
         br.delta_min.append(o.delta_min)
-        br.x1_max.append(o.x1_max if self.st.samples_per_T else max(o.y0[1], math.nan))
-        br.x1_min.append(o.x1_min if self.st.samples_per_T else math.nan)
+        br.x1_max.append(math.nan)  # filled by _extremes
+        br.x1_min.append(math.nan)
         br.mu.append(f.elastic)
         br.mu_rigid.append(f.mu[f.rigid])
         br.psidot_residual.append(o.psidot_residual)
@@ -268,11 +293,13 @@ class Continuation:
         )
         t_start = time.perf_counter()
         ev0 = self.pm.evaluations
-        self._summarise(first)
-        self._append(br, first)
+        pending: list[tuple[int, Orbit, float | None]] = []  # points whose x1 extremes are due
+        self._prev = None
+        self._append(br, first, pending)
         P = first
         h = st.h0
         best, since, folds = self._lam(first.U), 0, 0
+        ref = best  # the largest λ when the stall counters last restarted
         bar = None
         if self.progress:
             from tqdm.auto import tqdm
@@ -297,8 +324,14 @@ class Continuation:
                                 f"reached the end of the range at {self.param}={fix:.6g} {self.unit}"
                             )
                             break
-                    U, r, zT, it = self._correct(P, h, fix_lam=fix)
+                    U, r, zT, it = self._correct(P, h, fix_lam=fix, curvature=self._curvature(P))
                     Q = self._point(U, P.z[14], r, zT, P.t)
+                    if fix is None and float(P.t @ Q.t) < st.min_turn_cos:
+                        turn = math.degrees(math.acos(max(-1.0, min(1.0, float(P.t @ Q.t)))))
+                        raise ShootingError(
+                            f"{self.param}={self._lam(U):.6g} {self.unit}: the tangent turned by "
+                            f"{turn:.0f} deg in one step"
+                        )
                 except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
                     h *= 0.5
                     if h < st.h_min:
@@ -309,19 +342,32 @@ class Continuation:
                         break
                     continue
                 self._events(br, P, Q, h)
-                self._summarise(Q)
-                self._append(br, Q)
+                self._append(br, Q, pending)
                 if bar is not None:
                     bar.n = round(min(max(self._lam(Q.U), self.lo), self.hi) - self.lo, 6)
                     bar.refresh()
                 folds += int(P.tests["LP"] * Q.tests["LP"] < 0)
+                self._prev = (P, float(np.linalg.norm(Q.U - P.U)))
                 P = Q
                 lam_q = self._lam(Q.U)
-                best, since, folds = (lam_q, 0, 0) if lam_q > best else (best, since + 1, folds)
+                best = max(best, lam_q)
+                if best > ref + st.stall_progress * self.sigma:
+                    ref, since, folds = best, 0, 0
+                else:
+                    since += 1
+                radius = Q.orbit.floquet.radius
+                if radius > st.max_radius:
+                    br.messages.append(
+                        f"stopped at {self.param}={lam_q:.6g} {self.unit}: the orbit is too unstable for "
+                        f"single shooting over {self.n}T (largest multiplier {radius:.3g} > max_radius="
+                        f"{st.max_radius:g}: the corrector's basin shrinks with it)"
+                    )
+                    break
                 if since >= st.stall_points or folds >= st.stall_folds:
                     br.messages.append(
-                        f"stalled: {since} points and {folds} folds without passing {self.param}={best:.6g} "
-                        f"{self.unit} (a tangle of folds), last at {lam_q:.6g}"
+                        f"stalled: {since} points and {folds} folds without passing {self.param}="
+                        f"{ref + st.stall_progress * self.sigma:.6g} {self.unit} (a tangle of folds; the "
+                        f"largest reached {best:.6g}), last at {lam_q:.6g}"
                     )
                     break
                 if fix is not None:
@@ -338,16 +384,28 @@ class Continuation:
                     )
                     br.messages.append(f"reached the end of the range at {self.param}={fix:.6g} {self.unit}")
                     break
-                h = min(st.h_max, h * (1.6 if it <= 3 else (1.0 if it <= 5 else 0.6)))
+                h = min(st.h_max, h * (1.6 if it <= st.grow_iter else (1.0 if it < st.refresh_at else 0.6)))
             else:
                 br.messages.append(f"stopped at max_points={st.max_points}")
         finally:
+            self._extremes(br, pending)
             if bar is not None:
                 bar.close()
             br.attrs["wall_s"] = br.attrs.get("wall_s", 0.0) + time.perf_counter() - t_start
             br.attrs["evaluations"] = br.attrs.get("evaluations", 0) + self.pm.evaluations - ev0
         self._last = P
         return br
+
+    def _curvature(self, P: Point) -> np.ndarray | None:
+        """dt/ds at P from its tangent and the previous point's (None where the two turn by more
+        than ~25°, e.g. in a tangle of folds, or without ``quadratic`` prediction)."""
+        prev = getattr(self, "_prev", None)
+        if not self.st.quadratic or prev is None:
+            return None
+        Q, ds = prev
+        if ds <= 0.0 or P.t @ Q.t < 0.9:
+            return None
+        return (P.t - Q.t) / ds
 
     def grid_for(self, lam: float) -> int:
         """Steps per mesh period for λ: h = Tm/N at most the FMU's h_max / 1.1."""
@@ -386,6 +444,10 @@ class Continuation:
                 )
                 E = Q
             note = key.split(":")[1] if ":" in key else ""
+            if isinstance(E, Event):  # a grazing located without multipliers
+                E.index, E.note = len(br) - 1, note
+                br.events.append(E)
+                continue
             o = E.orbit
             br.events.append(
                 Event(
@@ -403,27 +465,39 @@ class Continuation:
             if kind == "PD":
                 self._pd_points.append(E)
 
-    def _locate(self, P: Point, Q: Point, h: float, key: str) -> Point:
-        """Regula falsi (Illinois) on the step from P for the sign change of test ``key``."""
+    def _locate(self, P: Point, Q: Point, h: float, key: str) -> Point | Event:
+        """Regula falsi (Illinois) on the step from P for the sign change of test ``key``, until
+        the bracket is below ``locate_tol`` × the step or after ``locate_iter`` trials.
+
+        Grazing tests need only the corrected orbit's δ extremes: their trials skip the monodromy
+        and the result is an :class:`Event` without multipliers; the others return the Point."""
+        graze = key.startswith("GR:")
+        sign, bound = (1.0 if key.endswith("+b") else -1.0), ("delta_max" if ":max" in key else "delta_min")
         a, fa = h, Q.tests[key]  # the retained end
         b, fb = 0.0, P.tests[key]  # the latest iterate
-        best = Q
+        best: Point | Event = Q
         for _ in range(self.st.locate_iter):
+            if abs(a - b) <= self.st.locate_tol * h:
+                break
             s = (a * fb - b * fa) / (fb - fa)
             if not (min(a, b) < s < max(a, b)):
                 s = 0.5 * (a + b)
             U, r, zT, _ = self._correct(P, s)
-            best = self._point(U, P.z[14], r, zT, P.t)
-            fs = best.tests[key]
-            if fs == 0.0 or abs(a - b) <= 1e-6 * h:
+            if graze:
+                lam = self._lam(U)
+                y0 = self.pm.split(self.params(lam)).y(self._z(U, P.z[14]))
+                best = Event("GR", lam, 0, y0, np.zeros(0, complex), r["delta_max"], r["delta_min"])
+                fs = r[bound] - sign * self.params(lam).b
+            else:
+                best = self._point(U, P.z[14], r, zT, P.t)
+                fs = best.tests[key]
+            if fs == 0.0:
                 break
             if fs * fb < 0:
                 a, fa = b, fb
             else:
                 fa *= 0.5
             b, fb = s, fs
-            if abs(a - b) <= 1e-6 * h:
-                break
         return best
 
     @property

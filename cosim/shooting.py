@@ -205,6 +205,14 @@ class ShootingMap:
             return self.workers.run_many(p, ys, n, self.h_max(p))
         return [self.fmu.run(p, y, n, h_max=self.h_max(p))["y"] for y in ys]
 
+    def x1_extremes(self, items: list[tuple], samples: int) -> list[tuple[float, float]]:
+        """(max, min) of x1 over n T from y0 for each (p, y0, n, h_max): one FMU run sampled
+        ``samples`` times a period each (split over the workers when there are)."""
+        self.evaluations += len(items)
+        if self.workers is not None:
+            return self.workers.x1_extremes(items, samples)
+        return [x1_range(self.fmu, p, y, n, samples, hm) for p, y, n, hm in items]
+
     def monodromy(self, p: Parameters, z0: np.ndarray, n: int, zT: np.ndarray | None = None) -> np.ndarray:
         """∂z(nT)/∂z(0) (16 × 16) by finite differences of step ``eps`` (scaled units)."""
         sp = self.split(p)
@@ -300,6 +308,14 @@ def _orbit(pm, p, n, z, zT, r, g_norm, it, M, J) -> Orbit:
         floquet=floquet(M),
         jacobian=J,
     )
+
+
+def x1_range(fmu, p: Parameters, y0: np.ndarray, n: int, samples: int, h_max: float | None = None):
+    """(max, min) of x1 [m] over n T from ``y0`` (the start included), one FMU run sampled
+    ``samples`` times a period (:meth:`cosim.orbit_fmu.PeriodMapFMU.run`)."""
+    r = fmu.run(p, y0, n, samples=samples, names=("x1",), h_max=h_max)
+    x1 = np.concatenate([[y0[1]], r["x1"]])
+    return float(x1.max()), float(x1.min())
 
 
 def summarise(pm: ShootingMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:

@@ -15,6 +15,8 @@ from .model import EM, ER, OMEGA1, PHIM, Z1
 
 _MAX_TABLE = 16384  # rows per kind of the grid table (P = q N, N steps per mesh period)
 NO_TABLE = np.zeros((2, 0, 4))  # no table: the kernels compute every term
+_CACHE: dict[tuple, np.ndarray] = {}  # the last few tables (a period map re-runs the same law)
+_CACHE_SIZE = 4
 
 
 def forcing_table(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
@@ -24,8 +26,20 @@ def forcing_table(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
     The kernels then take these at grid steps instead of three libm calls per stage time
     (:func:`_terms`); the torque amplitudes and means stay in ``tq``, so a change of those
     needs no new table. An empty table (no common period within 64 mesh periods, or P >
-    16384) makes the kernels compute every term.
+    16384) makes the kernels compute every term. The last few tables are kept (the kernels only
+    read them): runs of the same grid and law, e.g. a monodromy's perturbed runs, share one.
     """
+    key = (h, p[Z1], p[OMEGA1], p[EM], p[ER], p[PHIM], tq[2], tq[3], tq[6], tq[7])
+    tab = _CACHE.get(key)
+    if tab is None:
+        tab = _build(p, tq, h)
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = tab
+    return tab
+
+
+def _build(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
     Tm = 2.0 * math.pi / (p[Z1] * p[OMEGA1])
     N = round(Tm / h)
     if N < 1 or abs(Tm / h - N) > 1e-9 * N:
