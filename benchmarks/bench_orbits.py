@@ -73,15 +73,20 @@ def main() -> None:
     if a.sweep:
         import xarray as xr
 
-        sweep = xr.load_dataset(a.sweep).sel(value=slice(a.lo, a.hi))
+        from cosim.orbits import sweep_dataset
+
+        sweep = xr.load_dataset(a.sweep)
         t_sweep = float(sweep.attrs["wall_time_s"])
+        sweep = sweep_dataset(sweep).sel(value=slice(a.lo, a.hi))
         print(
             f"brute-force up/down sweep from {a.sweep}: {sweep.sizes['value']} values x 2 branches, "
             f"{t_sweep:.1f} s when it ran ({len(seeds_from_sweep(sweep))} 1T points seed the continuation)"
         )
     elif not a.no_sweep:
         t0 = time.perf_counter()
-        sweep = fig7_sweep(True, workers=2, fmu=FMU, progress=False, lo=a.lo, hi=a.hi)
+        from cosim.orbits import sweep_dataset
+
+        sweep = sweep_dataset(fig7_sweep(True, workers=2, fmu=FMU, progress=False, lo=a.lo, hi=a.hi))
         t_sweep = time.perf_counter() - t0
         print(
             f"brute-force up/down sweep, {sweep.sizes['value']} values x 2 branches: {t_sweep:.1f} s "
@@ -97,10 +102,19 @@ def main() -> None:
     cover = sum(max(b.lam) - min(b.lam) for b in branches if len(b))
     print(
         f"1T orbits over omega1 in [{a.lo:g}, {a.hi:g}] rad/s through the FMU: {t_br:.1f} s (goal <= 60 s), "
-        f"{len(branches)} piece(s), {pts} points, {ev} FMU runs ({1e3 * t_br / max(ev, 1):.2f} ms/run), "
-        f"{cover:.0f} rad/s covered"
+        f"{len(branches)} piece(s), {pts} points, {ev} FMU runs ({ev / max(pts, 1):.1f} a point, "
+        f"{1e3 * t_br / max(ev, 1):.2f} ms/run), {cover:.0f} rad/s covered, {a.workers} worker(s)"
         + (f"; ratio to the sweep {t_br / t_sweep:.2f}" if sweep is not None else "")
+        + f"; load average now {os.getloadavg()[0]:.1f}"
     )
+    if sweep is not None:
+        from cosim.orbits import agreement
+
+        ag = agreement(branches, sweep)
+        print(
+            f"brute-force 1T points with a stable 1T orbit at their omega1: {ag['exists']} of {ag['total']} "
+            f"({100 * ag['fraction']:.0f} %)"
+        )
     for b in branches:
         print("  " + b.summary())
     _ = np

@@ -3,21 +3,23 @@
 Unknowns U = (X, λ/σ): the shooting unknowns X (:mod:`cosim.shooting`: free coordinates and
 rigid speed, in backlash units) and the parameter λ (any :class:`~gearbox_fmu.parameters.Parameters`
 field) over its scale σ. A step of arclength h from a point U_k with unit tangent t_k predicts
-U_k + h t_k and corrects with Newton on {G(U) = 0, t_k · (U − U_k) = h}, the Jacobian taken
-from U_k and updated by Broyden's rule at every iteration; the converged point gets its own
-monodromy by finite differences (its multipliers and the next Jacobian) and ∂G/∂λ by one more
-run. Step control: the step grows after quick convergence (≤ 3 iterations), shrinks after a
-slow one, and is halved and retried after a failed correction; folds are passed because the
-arclength, not λ, parametrises the branch.
+U_k + h t_k + h²/2 κ_k (κ_k the change of tangent per arclength from the previous point, where
+the two turn by less than ~25°) and corrects with Newton on {G(U) = 0, t_k · (U − U_k) = h}, the
+Jacobian taken from U_k and updated by Broyden's rule (recomputed once, at iteration
+``refresh_at``, if the correction is slow); the converged point gets its own monodromy by finite
+differences (its multipliers and the next Jacobian) and ∂G/∂λ by one more run. Step control: the
+step grows after a correction in ≤ ``grow_iter`` iterations, shrinks after one that needed the
+Jacobian refreshed, and is halved and retried after a failed correction or a tangent that turned
+by more than ~37°; folds are passed because the arclength, not λ, parametrises the branch.
 
-Special points between two points are detected by sign changes and located by regula falsi on
-the step from the earlier point (a corrected point per trial):
+A branch ends where λ leaves the range, where it stalls (``stall_points`` points or
+``stall_folds`` folds without a new largest λ by 0.1 σ: a tangle of folds), or where the orbit
+becomes too unstable for single shooting (largest multiplier above ``max_radius``: the
+corrector's basin shrinks like its inverse). The x1 extremes of the points come from one sampled
+run each after the branch (over the workers when there are).
 
-- fold (LP): the tangent's λ component dλ/ds (a real multiplier through +1);
-- period doubling (PD): ∏(1 + μ) over the real elastic multipliers (one through −1);
-- Neimark-Sacker (NS): ∏(|μ|² − 1) over the complex pairs (a pair through the unit circle);
-- grazing (GR): δmax − b, δmin − b, δmax + b, δmin + b over the orbit (the contact set changes).
-
+Special points (folds, period doublings, Neimark-Sacker points, grazing) between two points:
+:mod:`cosim.orbit_events`.
 Branch switching at period doublings and the seeding of pieces: :mod:`cosim.orbit_driver`.
 
 Failures (an orbit that does not converge, a parameter out of its bound, a diverging FMU run)
@@ -37,6 +39,8 @@ from gearbox_fmu.parameters import Parameters, info
 
 from .analysis.gearbox import state_scales
 from .orbit_branch import Branch, Event
+from .orbit_events import detect
+from .orbit_events import tests as event_tests
 from .orbit_fmu import OrbitFMUError
 from .shooting import (
     RESIDUALS,
@@ -46,7 +50,6 @@ from .shooting import (
     ShootingMap,
     floquet,
     shooting_jacobian,
-    test_functions,
 )
 
 
@@ -72,6 +75,7 @@ class ContinuationSettings:
     max_radius: float = 1e3  # stop where the largest multiplier's modulus exceeds this
     locate_iter: int = 4
     locate_tol: float = 1e-4  # a special point is located when its bracket is below this × the step
+    locate_lam_tol: float = 1e-3  # ... or below this × σ in λ (a step already that short: none)
     samples_per_T: int = 320  # sampled run for the x1 extremes of each point (0: none)
 
 
@@ -173,17 +177,7 @@ class Continuation:
             floquet=floquet(M),
             jacobian=J[:, :-1],
         )
-        tests = dict(test_functions(orbit.floquet.elastic))
-        tests["LP"] = float(t[-1])
-        b = p.b
-        tests.update(
-            {
-                "GR:max=+b": orbit.delta_max - b,
-                "GR:min=+b": orbit.delta_min - b,
-                "GR:max=-b": orbit.delta_max + b,
-                "GR:min=-b": orbit.delta_min + b,
-            }
-        )
+        tests = event_tests(orbit, t)
         return Point(U.copy(), z, J, t, orbit, tests)
 
     def _correct(
@@ -426,79 +420,9 @@ class Continuation:
 
     # ------------------------------------------------------------- special points
     def _events(self, br: Branch, P: Point, Q: Point, h: float) -> None:
-        found = []
-        for key, a in P.tests.items():
-            kind = key.split(":")[0]
-            b = Q.tests[key]
-            if kind == "NS" and P.tests["NSn"] != Q.tests["NSn"]:
-                continue
-            if kind in self.st.events and a * b < 0 and math.isfinite(a * b):
-                found.append((key, kind))
-        for key, kind in found:
-            try:
-                E = self._locate(P, Q, h, key)
-            except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
-                br.messages.append(
-                    f"{kind} between {self.param}={self._lam(P.U):.6g} and "
-                    f"{self._lam(Q.U):.6g} {self.unit} not located: {exc}"
-                )
-                E = Q
-            note = key.split(":")[1] if ":" in key else ""
-            if isinstance(E, Event):  # a grazing located without multipliers
-                E.index, E.note = len(br) - 1, note
-                br.events.append(E)
-                continue
-            o = E.orbit
-            br.events.append(
-                Event(
-                    kind,
-                    self._lam(E.U),
-                    len(br) - 1,
-                    o.y0.copy(),
-                    o.floquet.elastic.copy(),
-                    o.delta_max,
-                    o.delta_min,
-                    note,
-                )
-            )
-            self._pd_points = getattr(self, "_pd_points", [])
-            if kind == "PD":
-                self._pd_points.append(E)
-
-    def _locate(self, P: Point, Q: Point, h: float, key: str) -> Point | Event:
-        """Regula falsi (Illinois) on the step from P for the sign change of test ``key``, until
-        the bracket is below ``locate_tol`` × the step or after ``locate_iter`` trials.
-
-        Grazing tests need only the corrected orbit's δ extremes: their trials skip the monodromy
-        and the result is an :class:`Event` without multipliers; the others return the Point."""
-        graze = key.startswith("GR:")
-        sign, bound = (1.0 if key.endswith("+b") else -1.0), ("delta_max" if ":max" in key else "delta_min")
-        a, fa = h, Q.tests[key]  # the retained end
-        b, fb = 0.0, P.tests[key]  # the latest iterate
-        best: Point | Event = Q
-        for _ in range(self.st.locate_iter):
-            if abs(a - b) <= self.st.locate_tol * h:
-                break
-            s = (a * fb - b * fa) / (fb - fa)
-            if not (min(a, b) < s < max(a, b)):
-                s = 0.5 * (a + b)
-            U, r, zT, _ = self._correct(P, s)
-            if graze:
-                lam = self._lam(U)
-                y0 = self.pm.split(self.params(lam)).y(self._z(U, P.z[14]))
-                best = Event("GR", lam, 0, y0, np.zeros(0, complex), r["delta_max"], r["delta_min"])
-                fs = r[bound] - sign * self.params(lam).b
-            else:
-                best = self._point(U, P.z[14], r, zT, P.t)
-                fs = best.tests[key]
-            if fs == 0.0:
-                break
-            if fs * fb < 0:
-                a, fa = b, fb
-            else:
-                fa *= 0.5
-            b, fb = s, fs
-        return best
+        """Special points between P and Q (:func:`cosim.orbit_events.detect`); PD points kept."""
+        self._pd_points = getattr(self, "_pd_points", [])
+        self._pd_points += detect(self, br, P, Q, h)
 
     @property
     def pd_points(self) -> list[Point]:

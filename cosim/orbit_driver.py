@@ -44,10 +44,14 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
         except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
             last = exc
             continue
-        if np.linalg.norm(U[:-1] - E.U[:-1]) > 0.2 * abs(hs):  # off the nT orbit: the new branch
+        # the hyperplane keeps U off E itself, but the nT branch crosses it too: a U that repeats
+        # after nT already is that branch, not the 2nT one
+        G1 = cont._G(U, psi)[0]
+        if np.linalg.norm(G1) > 1e-6 * max(1.0, np.linalg.norm(U[:-1])):
             away = (U - E.U) / np.linalg.norm(U - E.U)
             Q = c2._point(U, psi, r, zT, away)
             return c2, Q
+        last = None
     raise ShootingError(
         f"branch switching at the period doubling {cont.param}={lam:.6g} {cont.unit} failed: "
         f"{last or 'the corrector returned to the nT orbit'}"

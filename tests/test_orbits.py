@@ -174,21 +174,55 @@ def test_fig7_stability_agrees_with_brute_force(fmu_path):
     assert ag["total"] >= 40 and ag["fraction"] >= 0.95, ag
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the unstable middle branch is followed down from the upper fold "
-    "(200.07 rad/s) only to ~188 rad/s: the lower fold is not reached yet",
-)
-def test_fold_pair_explains_the_jump_near_200(fmu_path):
-    """Where the up and down sweeps disagree near 200 rad/s, the branch folds twice."""
-    from cosim.orbits import agreement, compute, fig7_sweep
+def test_fold_near_200_located_and_passed(pm):
+    """From the resonant 1T orbit at 190 rad/s (a transient lands on it) the branch rises to the
+    fold near 200 rad/s, is located there (a real multiplier at +1, dλ/ds through zero) and comes
+    back unstable, with no second fold, until single shooting's limit (max_radius)."""
+    st = ContinuationSettings(lam_scale=8.5, samples_per_T=0)
+    brs = follow(pm, Parameters(), "omega1", 190.0, 205.0, t_transient=1.0, gap=20.0, settings=st)
+    b = brs[0]
+    folds = [e for e in b.events if e.kind == "LP"]
+    assert len(folds) == 1 and 199.9 < folds[0].lam < 200.2, b.summary()
+    assert min(abs(m - 1.0) for m in folds[0].mu) < 0.02
+    k = folds[0].index
+    lam = np.asarray(b.lam)
+    assert b.stable[:k].all() and not b.stable[k + 2 :].any()
+    assert np.all(np.diff(lam[: k + 1]) > 0) and np.all(np.diff(lam[k + 1 :]) < 0)
+    assert lam[-1] < 195.0 and "max_radius" in b.messages[-1]
 
-    ds = fig7_sweep(True, progress=False, fmu=fmu_path, lo=130.0, hi=260.0)
-    brs = compute("omega1", 130.0, 260.0, sweep=ds, fmu=fmu_path, progress=False, switch_pd=False)
-    assert any(190 <= v <= 210 for v in agreement(brs, ds)["up_down_differ"])
+
+@pytest.mark.slow
+def test_jump_near_200_is_the_upper_fold_and_a_non_periodic_attractor(fmu_path):
+    """Where the up and down sweeps disagree near 200 rad/s: the up sweep's resonant 1T branch
+    ends at a located fold between its last 1T value and the next grid value; beyond the fold the
+    branch comes back unstable (the saddle between the two attractors) over the whole disagreement
+    with no second fold: the down sweep's attractor there is not a 1T orbit (n != 1), so the lower
+    end of the jump is that attractor's end, not a fold of the 1T branch."""
+    from cosim.orbits import agreement, compute, fig7_sweep, sweep_dataset
+
+    ds = sweep_dataset(fig7_sweep(True, progress=False, fmu=fmu_path, lo=180.0, hi=240.0))
+    v = ds["value"].values
+    differ = [x for x in agreement([], ds)["up_down_differ"] if 180.0 < x < 210.0]
+    assert differ, "the sweeps agree near 200 rad/s"
+    up_1T = [x for i, x in enumerate(v) if int(ds["n"].values[0, i]) == 1]
+    top = max(x for x in up_1T if x <= max(differ))  # the up sweep's last 1T value of the jump
+    nxt = min(x for x in v if x > top)
+    assert int(ds["n"].values[0, list(v).index(nxt)]) != 1
+    for x in differ:  # the down sweep is on another, non-1T attractor there
+        assert int(ds["n"].values[1, list(v).index(x)]) != 1
+    brs = compute("omega1", 180.0, 210.0, sweep=ds, fmu=fmu_path, progress=False, switch_pd=False)
     folds = [e.lam for b in brs for e in b.events if e.kind == "LP"]
-    assert len(folds) >= 2 and min(folds) < 200 < max(folds) + 10
+    assert len(folds) == 1 and top < folds[0] < nxt, folds
+    b = next(b for b in brs if any(e.kind == "LP" for e in b.events))
+    k = next(e.index for e in b.events if e.kind == "LP")
+    lam, stable = np.asarray(b.lam), b.stable
+    assert np.all(np.diff(lam[: k + 1]) > 0) and np.all(np.diff(lam[k + 1 :]) < 0)  # one turn
+    assert lam[-1] < min(differ) and not stable[k + 2 :].any()  # unstable back past the jump
+    for x in differ:  # at each value: the stable resonant orbit (up sweep's) and the saddle
+        dm = float(ds["delta_max"].values[0, list(v).index(x)])
+        assert any(abs(c - dm) < 0.05 * Parameters().b for c in b.stable_at(x))
+        i = int(np.argmin(np.where(np.arange(len(lam)) > k, np.abs(lam - x), np.inf)))
+        assert not stable[i]
 
 
 def test_cli_orbits(fmu_path, tmp_path, capsys):
