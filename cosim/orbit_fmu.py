@@ -143,6 +143,15 @@ class PeriodMapFMU:
         out.update(y=y, delta_max=dmax, delta_min=dmin)
         return out
 
+    def x1_range(
+        self, p: Parameters, y0: np.ndarray, n: int, samples: int, h_max: float | None = None
+    ) -> tuple[float, float]:
+        """(max, min) of x1 [m] over n T from ``y0`` (the start included): one run sampled
+        ``samples`` times a period."""
+        r = self.run(p, y0, n, samples=samples, names=("x1",), h_max=h_max)
+        x1 = np.concatenate([[y0[1]], r["x1"]])
+        return float(x1.max()), float(x1.min())
+
     def close(self) -> None:
         if self.fmu is not None:
             self.fmu = None

@@ -36,11 +36,9 @@ def _run_chunk(task: tuple, emit) -> None:
 
 def _extremes_chunk(task: tuple, emit) -> None:
     """Worker side: x1 (max, min) of one chunk of sampled runs, emitted as one list."""
-    from .shooting import x1_range
-
     path, h_max_default, items, samples = task
     fmu = _fmu(path, h_max_default)
-    emit([x1_range(fmu, Parameters(**d), y, n, samples, hm) for d, y, n, hm in items])
+    emit([fmu.x1_range(Parameters(**d), y, n, samples, hm) for d, y, n, hm in items])
 
 
 class Pool:
@@ -72,7 +70,7 @@ class Pool:
         )
 
     def x1_extremes(self, items: list[tuple], samples: int) -> list[tuple[float, float]]:
-        """x1 (max, min) of sampled runs (p, y0, n, h_max) (:func:`cosim.shooting.x1_range`)."""
+        """x1 (max, min) of sampled runs (p, y0, n, h_max) (:meth:`cosim.orbit_fmu.PeriodMapFMU.x1_range`)."""
         rows = [(p.as_dict(), y, n, hm) for p, y, n, hm in items]
         return self._map(
             _extremes_chunk, len(rows), lambda c: (self.path, self.h_max, [rows[i] for i in c], samples)

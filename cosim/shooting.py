@@ -211,7 +211,7 @@ class ShootingMap:
         self.evaluations += len(items)
         if self.workers is not None:
             return self.workers.x1_extremes(items, samples)
-        return [x1_range(self.fmu, p, y, n, samples, hm) for p, y, n, hm in items]
+        return [self.fmu.x1_range(p, y, n, samples, hm) for p, y, n, hm in items]
 
     def monodromy(self, p: Parameters, z0: np.ndarray, n: int, zT: np.ndarray | None = None) -> np.ndarray:
         """∂z(nT)/∂z(0) (16 × 16) by finite differences of step ``eps`` (scaled units)."""
@@ -308,23 +308,6 @@ def _orbit(pm, p, n, z, zT, r, g_norm, it, M, J) -> Orbit:
         floquet=floquet(M),
         jacobian=J,
     )
-
-
-def x1_range(fmu, p: Parameters, y0: np.ndarray, n: int, samples: int, h_max: float | None = None):
-    """(max, min) of x1 [m] over n T from ``y0`` (the start included), one FMU run sampled
-    ``samples`` times a period (:meth:`cosim.orbit_fmu.PeriodMapFMU.run`)."""
-    r = fmu.run(p, y0, n, samples=samples, names=("x1",), h_max=h_max)
-    x1 = np.concatenate([[y0[1]], r["x1"]])
-    return float(x1.max()), float(x1.min())
-
-
-def summarise(pm: ShootingMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
-    """Fill the orbit's x1 extremes (and δ extremes) from one sampled FMU run of nT."""
-    r = pm.run(orbit.p, orbit.y0, orbit.n, samples=samples_per_T, names=("x1",))
-    x1 = np.concatenate([[orbit.y0[1]], r["x1"]])
-    orbit.x1_max, orbit.x1_min = float(x1.max()), float(x1.min())
-    orbit.delta_max, orbit.delta_min = r["delta_max"], r["delta_min"]
-    return orbit
 
 
 def transient_guess(
