@@ -120,6 +120,7 @@ class Continuation:
         self.sigma = self.st.lam_scale or 0.01 * (hi - lo)
         self.unit = info(param)["unit"]
         self.progress = progress
+        self.sub_n = 0  # a 2nT branch switched onto from an nT one: n (it ends where it rejoins it)
         pm.scales = state_scales(base)
 
     # ------------------------------------------------------------- helpers
@@ -278,7 +279,7 @@ class Continuation:
     def run(self, first: Point, br: Branch | None = None) -> Branch:
         """Continue from ``first`` until λ leaves [lo, hi], max_points, or a failure."""
         st = self.st
-        br = br or Branch(self.param, self.unit, self.n)
+        br = Branch(self.param, self.unit, self.n) if br is None else br  # (an empty Branch is falsy)
         br.attrs.update(
             base={k: float(v) for k, v in self.base.as_dict().items()},
             lo=self.lo,
@@ -342,6 +343,12 @@ class Continuation:
                     bar.refresh()
                 folds += int(P.tests["LP"] * Q.tests["LP"] < 0)
                 self._prev = (P, float(np.linalg.norm(Q.U - P.U)))
+                if self.sub_n and self._repeats_after(Q, self.sub_n):
+                    br.messages.append(
+                        f"rejoined the {self.sub_n}T branch at {self.param}={self._lam(Q.U):.6g} {self.unit} "
+                        f"(the orbit repeats after {self.sub_n}T: a period doubling closes this branch)"
+                    )
+                    break
                 P = Q
                 lam_q = self._lam(Q.U)
                 best = max(best, lam_q)
@@ -389,6 +396,14 @@ class Continuation:
             br.attrs["evaluations"] = br.attrs.get("evaluations", 0) + self.pm.evaluations - ev0
         self._last = P
         return br
+
+    def _repeats_after(self, Q: Point, m: int) -> bool:
+        """Whether Q's orbit repeats after m T already (one run of m T)."""
+        p = self.params(self._lam(Q.U))
+        sp = self.pm.split(p)
+        zT = sp.z(self.pm.run(p, Q.orbit.y0, m)["y"])
+        G = (zT - Q.z)[RESIDUALS]
+        return float(np.linalg.norm(G)) <= 1e-5 * max(1.0, float(np.linalg.norm(Q.U[:-1])))
 
     def _curvature(self, P: Point) -> np.ndarray | None:
         """dt/ds at P from its tangent and the previous point's (None where the two turn by more

@@ -31,10 +31,11 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
     d /= np.linalg.norm(d)
     c2 = Continuation(cont.pm, cont.base, cont.param, cont.lo, cont.hi, 2 * cont.n, cont.st, cont.progress)
     c2.sigma = cont.sigma
+    c2.sub_n = cont.n
     lam = cont._lam(E.U)
     psi = E.z[14]
     last = None
-    for hs in (h, -h, 2 * h, -2 * h):
+    for hs in (h, -h, h / 4, -h / 4, h / 16, -h / 16):  # shorter where the 2nT branch bends fast
         # the Jacobian at the predictor: at the PD point itself the 2nT problem is singular along v
         try:
             _, _, zT = c2._G(E.U + hs * d, psi)

@@ -27,6 +27,14 @@ def fmu(fmu_path):
     f.close()
 
 
+@pytest.fixture(scope="module")
+def fig7_ds(fmu_path):
+    """The quick Fig. 7 up/down sweep (50-900 rad/s), as a (branch, value) Dataset (slow tests)."""
+    from cosim.orbits import fig7_sweep, sweep_dataset
+
+    return sweep_dataset(fig7_sweep(True, progress=False, fmu=fmu_path))
+
+
 @pytest.fixture
 def pm(fmu):
     """A fresh period map (no step count or scales left by another test) over the module's instance."""
@@ -163,12 +171,12 @@ def test_bad_input_keeps_branch_and_names_point(pm):
 
 
 @pytest.mark.slow
-def test_fig7_stability_agrees_with_brute_force(fmu_path):
+def test_fig7_stability_agrees_with_brute_force(fmu_path, fig7_ds):
     """Fig. 7 range: at >= 95 % of the quick sweep's 1T points (up and down) a stable 1T orbit
     exists at the same ω1."""
-    from cosim.orbits import agreement, compute, fig7_sweep
+    from cosim.orbits import agreement, compute
 
-    ds = fig7_sweep(True, progress=False, fmu=fmu_path)
+    ds = fig7_ds
     brs = compute("omega1", 50.0, 900.0, sweep=ds, fmu=fmu_path, progress=False, switch_pd=False)
     ag = agreement(brs, ds)
     assert ag["total"] >= 40 and ag["fraction"] >= 0.95, ag
@@ -192,15 +200,15 @@ def test_fold_near_200_located_and_passed(pm):
 
 
 @pytest.mark.slow
-def test_jump_near_200_is_the_upper_fold_and_a_non_periodic_attractor(fmu_path):
+def test_jump_near_200_is_the_upper_fold_and_a_non_periodic_attractor(fmu_path, fig7_ds):
     """Where the up and down sweeps disagree near 200 rad/s: the up sweep's resonant 1T branch
     ends at a located fold between its last 1T value and the next grid value; beyond the fold the
     branch comes back unstable (the saddle between the two attractors) over the whole disagreement
     with no second fold: the down sweep's attractor there is not a 1T orbit (n != 1), so the lower
     end of the jump is that attractor's end, not a fold of the 1T branch."""
-    from cosim.orbits import agreement, compute, fig7_sweep, sweep_dataset
+    from cosim.orbits import agreement, compute
 
-    ds = sweep_dataset(fig7_sweep(True, progress=False, fmu=fmu_path, lo=180.0, hi=240.0))
+    ds = fig7_ds.sel(value=slice(180.0, 240.0))
     v = ds["value"].values
     differ = [x for x in agreement([], ds)["up_down_differ"] if 180.0 < x < 210.0]
     assert differ, "the sweeps agree near 200 rad/s"
@@ -223,6 +231,34 @@ def test_jump_near_200_is_the_upper_fold_and_a_non_periodic_attractor(fmu_path):
         assert any(abs(c - dm) < 0.05 * Parameters().b for c in b.stable_at(x))
         i = int(np.argmin(np.where(np.arange(len(lam)) > k, np.abs(lam - x), np.inf)))
         assert not stable[i]
+
+
+@pytest.mark.slow
+def test_branch_switching_at_a_period_doubling(fmu_path, fig7_ds):
+    """Seeded by the sweep's 1T point at 720 rad/s, the 1T branch loses stability at a period
+    doubling near 733 rad/s (a multiplier at -1); the branch switched onto there starts near the
+    PD point (its BP mark) with orbits that repeat after 2T but not after T."""
+    from cosim.orbits import compute
+
+    st = ContinuationSettings(lam_scale=8.5)  # the arclength of the whole Fig. 7 range
+    brs = compute(
+        "omega1", 720.0, 740.0, sweep=fig7_ds, fmu=fmu_path, progress=False, switch_pd=True, settings=st
+    )
+    pd = [e for e in brs[0].events if e.kind == "PD"]
+    assert pd and abs(pd[0].lam - 733.4) < 0.5 and min(abs(m + 1.0) for m in pd[0].mu) < 0.02
+    two = [b for b in brs if b.n == 2 and len(b)]
+    assert two, [b.summary() for b in brs]
+    b = two[0]
+    bp = [e for e in b.events if e.kind == "BP"]
+    assert bp and abs(bp[0].lam - pd[0].lam) < 2.0
+    with PeriodMapFMU(fmu_path) as fm:
+        pm = ShootingMap(fm)
+        p = Parameters(omega1=b.lam[0])
+        S = pm.split(p)
+        z0 = S.z(b.y0[0])
+        g1 = np.linalg.norm((S.z(fm.run(p, b.y0[0], 1)["y"]) - z0)[:14])
+        g2 = np.linalg.norm((S.z(fm.run(p, b.y0[0], 2)["y"]) - z0)[:14])
+    assert g2 < 1e-4 * max(1.0, np.linalg.norm(z0)) and g1 > 100 * g2, (g1, g2)
 
 
 def test_cli_orbits(fmu_path, tmp_path, capsys):
