@@ -5,7 +5,10 @@
 folds, and starts the next piece from the next seed beyond the largest parameter value reached.
 :func:`switch_at_pd`: at a PD point of an nT branch the critical eigenvector v (μ = −1) is tangent
 to the 2nT branch; the 2nT problem (on which the nT orbit is a branch point) is corrected from
-U* + h (v, 0) with the condition (v, 0) · (U − U*) = h.
+U* + h (v, 0) with the condition (v, 0) · (U − U*) = h, for h = ±0.3, ±0.075, ±0.019 (backlash
+units) until one converges to an orbit that does not already repeat after nT. The 2nT branch is
+followed until it ends like any other, or until it rejoins the nT branch (at another period
+doubling of it: a closed period-doubling bubble).
 """
 
 from __future__ import annotations
