@@ -126,12 +126,13 @@ def floquet(M: np.ndarray) -> Floquet:
 
 def test_functions(mu: np.ndarray) -> dict[str, float]:
     """Bifurcation test functions of the elastic multipliers (sign changes mark the points):
-    period doubling ∏(1 + μ) over the real ones (one through −1); Neimark-Sacker
+    period doubling ∏(1 + μ) (its sign that of the real ones; over all of them it stays
+    continuous where a complex pair meets on the real axis and splits: one through −1); Neimark-Sacker
     ∏(|μ|² − 1) over the complex pairs (a pair through the unit circle), with "NSn" the number
     of complex pairs (a sign change of "NS" counts only where that number stays: real pairs
     that meet and turn complex are no crossing)."""
     real = np.abs(mu.imag) <= 1e-9 * np.maximum(1.0, np.abs(mu))
-    pd = float(np.prod(1.0 + mu[real].real))
+    pd = float(np.prod(1.0 + mu).real)  # complex pairs add |1 + μ|² > 0: the sign is the real ones'
     cpx = mu[~real & (mu.imag > 0)]
     ns = float(np.prod(np.abs(cpx) ** 2 - 1.0)) if cpx.size else 1.0
     return {"PD": pd, "NS": ns, "NSn": float(cpx.size)}
