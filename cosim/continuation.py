@@ -441,7 +441,7 @@ class Continuation:
 
     @property
     def pd_points(self) -> list[Point]:
-        return list(getattr(self, "_pd_points", []))
+        return [E for E, *_ in getattr(self, "_pd_points", [])]
 
 
 def _tangent(J: np.ndarray, t_prev: np.ndarray | None) -> np.ndarray:

@@ -19,6 +19,7 @@ from gearbox_fmu.parameters import Parameters
 
 from .continuation import Continuation, ContinuationSettings, Point
 from .orbit_branch import Branch, Event
+from .orbit_events import refine
 from .orbit_fmu import OrbitFMUError
 from .shooting import UNKNOWNS, ShootingError, ShootingMap, shoot, transient_guess
 
@@ -121,9 +122,9 @@ def follow(
         reached = max(reached, max(b.lam))
         lam_next = max(lam_next, reached + gap)
         if switch_pd:
-            for E in cont.pd_points:
+            for E, P, Q, h in cont._pd_points:
                 try:
-                    c2, Q = switch_at_pd(cont, E)
+                    c2, Q = switch_at_pd(cont, refine(cont, E, P, Q, h))
                 except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
                     b.messages.append(str(exc))
                     continue

@@ -40,7 +40,8 @@ def detect(cont, br: Branch, P, Q, h: float) -> list:
     """Append to ``br`` the special points whose test functions change sign between the points
     P and Q of ``cont`` (a :class:`cosim.continuation.Continuation`; Q after a step h from P),
     each located by :func:`locate`; a point that cannot be located is kept at Q with a message.
-    Returns the located period-doubling Points (for branch switching)."""
+    Returns the located period doublings as (Point, P, Q, h) (for branch switching, which
+    may locate them closer: :func:`refine`)."""
     found = []
     pds = []
     for key, a in P.tests.items():
@@ -78,7 +79,7 @@ def detect(cont, br: Branch, P, Q, h: float) -> list:
             )
         )
         if kind == "PD":
-            pds.append(E)
+            pds.append((E, P, Q, h))
     return pds
 
 
@@ -118,3 +119,20 @@ def locate(cont, P, Q, h: float, key: str):
         b, fb, lb = s, fs, lam
     return best
 
+
+
+def refine(cont, E, P, Q, h: float, key: str = "PD", mu_tol: float = 1e-3):
+    """The special point E (from P, Q and step h) located again to full precision (8 trials, no
+    λ tolerance) if its multiplier is farther than ``mu_tol`` from −1 (PD) or +1 (LP); else E."""
+    import dataclasses
+
+    target = -1.0 if key == "PD" else 1.0
+    if min(abs(m - target) for m in E.orbit.floquet.elastic) <= mu_tol:
+        return E
+    st = cont.st
+    cont.st = dataclasses.replace(st, locate_iter=8, locate_tol=1e-8, locate_lam_tol=0.0)
+    try:
+        F = locate(cont, P, Q, h, key)
+    finally:
+        cont.st = st
+    return F if not isinstance(F, Event) else E
