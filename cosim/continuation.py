@@ -398,12 +398,12 @@ class Continuation:
         return br
 
     def _repeats_after(self, Q: Point, m: int) -> bool:
-        """Whether Q's orbit repeats after m T already (one run of m T)."""
+        """Whether Q's orbit repeats after m T already in its 14 free coordinates (one run of m T;
+        the rigid angle's drift over m T is not what tells the orbits apart)."""
         p = self.params(self._lam(Q.U))
         sp = self.pm.split(p)
         zT = sp.z(self.pm.run(p, Q.orbit.y0, m)["y"])
-        G = (zT - Q.z)[RESIDUALS]
-        return float(np.linalg.norm(G)) <= 1e-5 * max(1.0, float(np.linalg.norm(Q.U[:-1])))
+        return float(np.linalg.norm((zT - Q.z)[:14])) <= 1e-5 * max(1.0, float(np.linalg.norm(Q.U[:-1])))
 
     def _curvature(self, P: Point) -> np.ndarray | None:
         """dt/ds at P from its tangent and the previous point's (None where the two turn by more
