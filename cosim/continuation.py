@@ -343,7 +343,7 @@ class Continuation:
                     bar.refresh()
                 folds += int(P.tests["LP"] * Q.tests["LP"] < 0)
                 self._prev = (P, float(np.linalg.norm(Q.U - P.U)))
-                if self.sub_n and self._repeats_after(Q, self.sub_n):
+                if self.sub_n and self.repeats_after(Q.U, Q.z[14], self.sub_n):
                     br.messages.append(
                         f"rejoined the {self.sub_n}T branch at {self.param}={self._lam(Q.U):.6g} {self.unit} "
                         f"(the orbit repeats after {self.sub_n}T: a period doubling closes this branch)"
@@ -397,13 +397,14 @@ class Continuation:
         self._last = P
         return br
 
-    def _repeats_after(self, Q: Point, m: int) -> bool:
-        """Whether Q's orbit repeats after m T already in its 14 free coordinates (one run of m T;
-        the rigid angle's drift over m T is not what tells the orbits apart)."""
-        p = self.params(self._lam(Q.U))
+    def repeats_after(self, U: np.ndarray, psi: float, m: int) -> bool:
+        """Whether the orbit at U (rigid angle ψ) repeats after m T already in its 14 free
+        coordinates (one run of m T; the rigid angle's drift over m T does not tell orbits apart)."""
+        p = self.params(self._lam(U))
         sp = self.pm.split(p)
-        zT = sp.z(self.pm.run(p, Q.orbit.y0, m)["y"])
-        return float(np.linalg.norm((zT - Q.z)[:14])) <= 1e-5 * max(1.0, float(np.linalg.norm(Q.U[:-1])))
+        z = self._z(U, psi)
+        zT = sp.z(self.pm.run(p, sp.y(z), m)["y"])
+        return float(np.linalg.norm((zT - z)[:14])) <= 1e-5 * max(1.0, float(np.linalg.norm(U[:-1])))
 
     def _curvature(self, P: Point) -> np.ndarray | None:
         """dt/ds at P from its tangent and the previous point's (None where the two turn by more

@@ -51,8 +51,7 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
             continue
         # the hyperplane keeps U off E itself, but the nT branch crosses it too: a U that repeats
         # after nT already is that branch, not the 2nT one
-        G1 = cont._G(U, psi)[0]
-        if np.linalg.norm(G1) > 1e-6 * max(1.0, np.linalg.norm(U[:-1])):
+        if not cont.repeats_after(U, psi, cont.n):
             away = (U - E.U) / np.linalg.norm(U - E.U)
             Q = c2._point(U, psi, r, zT, away)
             return c2, Q
