@@ -5,7 +5,10 @@
 folds, and starts the next piece from the next seed beyond the largest parameter value reached.
 :func:`switch_at_pd`: at a PD point of an nT branch the critical eigenvector v (μ = −1) is tangent
 to the 2nT branch; the 2nT problem (on which the nT orbit is a branch point) is corrected from
-U* + h (v, 0) with the condition (v, 0) · (U − U*) = h.
+U* + h (v, 0) with the condition (v, 0) · (U − U*) = h, for h = ±0.3, ±0.075, ±0.019 (backlash
+units) until one converges to an orbit that does not already repeat after nT. The 2nT branch is
+followed until it ends like any other, or until it rejoins the nT branch (at another period
+doubling of it: a closed period-doubling bubble).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from gearbox_fmu.parameters import Parameters
 
 from .continuation import Continuation, ContinuationSettings, Point
 from .orbit_branch import Branch, Event
+from .orbit_events import refine
 from .orbit_fmu import OrbitFMUError
 from .shooting import UNKNOWNS, ShootingError, ShootingMap, shoot, transient_guess
 
@@ -31,10 +35,11 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
     d /= np.linalg.norm(d)
     c2 = Continuation(cont.pm, cont.base, cont.param, cont.lo, cont.hi, 2 * cont.n, cont.st, cont.progress)
     c2.sigma = cont.sigma
+    c2.sub_n = cont.n
     lam = cont._lam(E.U)
     psi = E.z[14]
     last = None
-    for hs in (h, -h, 2 * h, -2 * h):
+    for hs in (h, -h, h / 4, -h / 4, h / 16, -h / 16):  # shorter where the 2nT branch bends fast
         # the Jacobian at the predictor: at the PD point itself the 2nT problem is singular along v
         try:
             _, _, zT = c2._G(E.U + hs * d, psi)
@@ -44,10 +49,13 @@ def switch_at_pd(cont: Continuation, E: Point, h: float = 0.3) -> tuple[Continua
         except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
             last = exc
             continue
-        if np.linalg.norm(U[:-1] - E.U[:-1]) > 0.2 * abs(hs):  # off the nT orbit: the new branch
+        # the hyperplane keeps U off E itself, but the nT branch crosses it too: a U that repeats
+        # after nT already is that branch, not the 2nT one
+        if not cont.repeats_after(U, psi, cont.n):
             away = (U - E.U) / np.linalg.norm(U - E.U)
             Q = c2._point(U, psi, r, zT, away)
             return c2, Q
+        last = None
     raise ShootingError(
         f"branch switching at the period doubling {cont.param}={lam:.6g} {cont.unit} failed: "
         f"{last or 'the corrector returned to the nT orbit'}"
@@ -113,9 +121,9 @@ def follow(
         reached = max(reached, max(b.lam))
         lam_next = max(lam_next, reached + gap)
         if switch_pd:
-            for E in cont.pd_points:
+            for E, P, Q, h in cont._pd_points:
                 try:
-                    c2, Q = switch_at_pd(cont, E)
+                    c2, Q = switch_at_pd(cont, refine(cont, E, P, Q, h))
                 except (ShootingError, OrbitFMUError, FloatingPointError) as exc:
                     b.messages.append(str(exc))
                     continue

@@ -126,12 +126,13 @@ def floquet(M: np.ndarray) -> Floquet:
 
 def test_functions(mu: np.ndarray) -> dict[str, float]:
     """Bifurcation test functions of the elastic multipliers (sign changes mark the points):
-    period doubling ∏(1 + μ) over the real ones (one through −1); Neimark-Sacker
+    period doubling ∏(1 + μ) (its sign that of the real ones; over all of them it stays
+    continuous where a complex pair meets on the real axis and splits: one through −1); Neimark-Sacker
     ∏(|μ|² − 1) over the complex pairs (a pair through the unit circle), with "NSn" the number
     of complex pairs (a sign change of "NS" counts only where that number stays: real pairs
     that meet and turn complex are no crossing)."""
     real = np.abs(mu.imag) <= 1e-9 * np.maximum(1.0, np.abs(mu))
-    pd = float(np.prod(1.0 + mu[real].real))
+    pd = float(np.prod(1.0 + mu).real)  # complex pairs add |1 + μ|² > 0: the sign is the real ones'
     cpx = mu[~real & (mu.imag > 0)]
     ns = float(np.prod(np.abs(cpx) ** 2 - 1.0)) if cpx.size else 1.0
     return {"PD": pd, "NS": ns, "NSn": float(cpx.size)}
@@ -204,6 +205,14 @@ class ShootingMap:
         if self.workers is not None:
             return self.workers.run_many(p, ys, n, self.h_max(p))
         return [self.fmu.run(p, y, n, h_max=self.h_max(p))["y"] for y in ys]
+
+    def x1_extremes(self, items: list[tuple], samples: int) -> list[tuple[float, float]]:
+        """(max, min) of x1 over n T from y0 for each (p, y0, n, h_max): one FMU run sampled
+        ``samples`` times a period each (split over the workers when there are)."""
+        self.evaluations += len(items)
+        if self.workers is not None:
+            return self.workers.x1_extremes(items, samples)
+        return [self.fmu.x1_range(p, y, n, samples, hm) for p, y, n, hm in items]
 
     def monodromy(self, p: Parameters, z0: np.ndarray, n: int, zT: np.ndarray | None = None) -> np.ndarray:
         """∂z(nT)/∂z(0) (16 × 16) by finite differences of step ``eps`` (scaled units)."""
@@ -300,15 +309,6 @@ def _orbit(pm, p, n, z, zT, r, g_norm, it, M, J) -> Orbit:
         floquet=floquet(M),
         jacobian=J,
     )
-
-
-def summarise(pm: ShootingMap, orbit: Orbit, samples_per_T: int = 320) -> Orbit:
-    """Fill the orbit's x1 extremes (and δ extremes) from one sampled FMU run of nT."""
-    r = pm.run(orbit.p, orbit.y0, orbit.n, samples=samples_per_T, names=("x1",))
-    x1 = np.concatenate([[orbit.y0[1]], r["x1"]])
-    orbit.x1_max, orbit.x1_min = float(x1.max()), float(x1.min())
-    orbit.delta_max, orbit.delta_min = r["delta_max"], r["delta_min"]
-    return orbit
 
 
 def transient_guess(
