@@ -64,6 +64,7 @@ IMPACT_COLOURS = {
     "failed": "#252525",
     "missing": "#ffffff",
 }
+#: 1T ... 7T and ≥8T: no colour twice
 _NT_COLOURS = ("#2166ac", "#67a9cf", "#5aae61", "#9970ab", "#35978f", "#c51b7d", "#8c510a", "#01665e")
 
 
@@ -90,15 +91,24 @@ PRESETS: dict[str, Callable] = {
 }
 
 
+#: periods from this n on share one map colour ("≥ 8T"): a palette of distinct colours for 1T ... 7T
+LONG_PERIOD = 8
+
+
 def motion_label(motion: str) -> str:
-    """Short map label of a motion class ('1T', 'QP', 'chaos', 'failed', ...)."""
-    return {"quasi-periodic": "QP", "chaotic": "chaos"}.get(str(motion), str(motion))
+    """Short map label of a motion class ('1T', 'QP', 'chaos', 'failed', ...); periods of
+    ``LONG_PERIOD`` and more are one label, '≥8T' (the data keep the period n)."""
+    m = str(motion)
+    if m.endswith("T") and m[:-1].isdigit() and int(m[:-1]) >= LONG_PERIOD:
+        return f"≥{LONG_PERIOD}T"
+    return {"quasi-periodic": "QP", "chaotic": "chaos"}.get(m, m)
 
 
 def motion_classes(labels: np.ndarray) -> list[str]:
     """The classes present, ordered 1T, 2T, ..., QP, chaos, undecided, failed, missing."""
     present = set(np.asarray(labels).ravel().tolist())
-    nt = sorted((c for c in present if c.endswith("T") and c[:-1].isdigit()), key=lambda c: int(c[:-1]))
+    nt = sorted((c for c in present if c.endswith("T") and c[:-1].lstrip("≥").isdigit()),
+                key=lambda c: int(c[:-1].lstrip("≥")))
     rest = [c for c in SPECIAL if c in present]
     other = sorted(present - set(nt) - set(rest))
     return nt + other + rest
@@ -192,9 +202,9 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None,
     ax.set_ylabel(yl)
     ax.set_title(title, fontsize=9)
     counts = {c: int((lab == c).sum()) for c in classes}
-    handles = [
+    handles = [  # the classes of this panel (the colours are those of every panel)
         Patch(facecolor=col, edgecolor="0.3", label=f"{c} ({counts[c]})")
-        for c, col in zip(classes, colours, strict=True)
+        for c, col in zip(classes, colours, strict=True) if counts[c]
     ]
     if differ is not None and differ.any():
         jy, jx = np.nonzero(differ)
