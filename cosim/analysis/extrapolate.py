@@ -7,9 +7,9 @@ differences ``u_k = x_{k+1} − x_k`` obey ``u_{k+1} = A u_k``; once the fast mo
 differences span only the slow modes' subspace. :func:`extrapolate` fits A on the leading
 ``rank`` left singular vectors V of the differences (dynamic mode decomposition of the
 differences; the reduced-rank relative of minimal polynomial extrapolation, Sidi 2017 ch. 1):
-``a_k = Vᵀ u_k``, ``A_r = [a_1 … a_m] [a_0 … a_{m−1}]⁺``, and returns
-``x* = x_{m−1} − V (A_r − I)⁻¹ a_{m−1}`` (u_{m−1} = x_m − x_{m−1} = (A − I)(x_{m−1} − x*))
-that x* = x_{m−1} − (A − I)⁻¹ u_{m−1}), exact for a linear map whose differences span at most
+``a_k = Vᵀ u_k`` (k = 0 … m−1 for the iterates x_0 … x_m), ``A_r = [a_1 … a_{m−1}]
+[a_0 … a_{m−2}]⁺``, and returns ``x* = x_{m−1} − V (A_r − I)⁻¹ a_{m−1}`` (since
+u_{m−1} = (A − I)(x_{m−1} − x*)), exact for a linear map whose differences span at most
 ``rank`` dimensions. The eigenvalues of A_r estimate the sequence's multipliers: it is a
 contraction (a stable fixed point, not an unstable one) only if they all lie inside the unit
 circle.
