@@ -111,9 +111,9 @@ def main() -> None:
         print(f"wrote {res.plot_maps(a.figure)}")
     per_fig7 = per_grid = float("nan")
     if not a.no_compare:
-        from cosim.maps import MAP_SETTINGS
+        from cosim.maps import study_settings
 
-        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0, extrapolate=False, lle_on_record=False)
+        fixed = study_settings(spec.settings)
         ref = SweepSpec({xname: full.axes[xname]}, Parameters(), fixed, fmu=spec.fmu, continuation=xname,
                         n_chunks=spec.n_chunks)  # the same chunks: the same history along ω
         t1 = time.perf_counter()
@@ -140,12 +140,17 @@ def main() -> None:
             print(f"the Fig. 7 sweep against itself with a {other.t_transient_cont:g} s transient: motion "
                   f"{m2.mean():.1%}, impact {i2.mean():.1%}, both {(m2 & i2).mean():.1%} "
                   "(the reference's own reproducibility: a ceiling for the map's agreement)")
+            robust = m2 & i2  # points whose class the reference keeps when its history changes
+            print(f"at the {robust.sum()} points where the reference keeps its classes with the longer "
+                  f"transient: map motion {same_m[robust].mean():.1%}, impact {same_i[robust].mean():.1%}, "
+                  f"both {(same_m & same_i)[robust].mean():.1%}; at the other {(~robust).sum()}: motion "
+                  f"{same_m[~robust].mean():.1%}")
         up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
         print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")
     if a.grid > 0:
-        from cosim.maps import MAP_SETTINGS
+        from cosim.maps import study_settings
 
-        fixed = dataclasses.replace(MAP_SETTINGS, settle_tol=0.0, extrapolate=False, lle_on_record=False)
+        fixed = study_settings(spec.settings)
         w = np.linspace(full.axes[xname][0], full.axes[xname][-1], a.grid)
         g = SweepSpec({xname: tuple(w)}, Parameters(), fixed, fmu=spec.fmu)
         t2 = time.perf_counter()

@@ -42,12 +42,26 @@ QUICK_SHAPE = (24, 12)
 #: 3 s continued, 100 Poincaré periods, 6-period window at T/160, LLE after 20 aligning periods)
 #: with a transient that ends when settled (cosim.settle: within 1e-2 × the attractor's size,
 #: extrapolated to the fitted fixed point when it converges slowly; the cap is the studies' fixed
-#: transient), 16 (at least 8 n) Poincaré periods for a settled nT point, and the LLE along the
-#: recorded Poincaré states (79 periods counted, the neighbour alone integrated)
+#: transient), 16 (at least 8 n) Poincaré periods for a settled nT point, the LLE along the
+#: recorded Poincaré states (79 periods counted, the neighbour alone integrated), and a step bound
+#: of 5e-5 s (ω h = 0.33 for the fastest mode, 6554.5 rad/s) but at least 12 steps per mesh
+#: period: at 60, 150 and 880 rad/s a 1T orbit's δ extremes move by 5e-6, 1.4e-5 and 2.4e-4 of
+#: their range against a 4 times finer step (tests/test_sweep_integrity.py asserts < 1e-3, a tenth
+#: of the classification's tolerance), with 2.5 times fewer steps than the studies' 2e-5 s below
+#: 420 rad/s
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
-    settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True,
+    settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True, h_max=5e-5, mesh_steps=12,
 )
+
+
+def study_settings(st: Settings = MAP_SETTINGS) -> Settings:
+    """The studies' fixed settings that the map settings ``st`` stand for: fixed transients, the
+    full record, the LLE from the end state, the studies' step (the reference of
+    ``benchmarks/bench_map.py``; for :data:`MAP_SETTINGS`, the full reproduction's sweeps)."""
+    return dataclasses.replace(st, settle_tol=0.0, extrapolate=False, lle_on_record=False,
+                               h_max=Settings.h_max, mesh_steps=0)
+
 
 #: fixed colours of the non-periodic classes
 SPECIAL = {

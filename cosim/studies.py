@@ -66,6 +66,8 @@ class Settings:
     steps_per_T: int = 1  # FMU communication steps per period outside the window (the harmonic
     #                       torques reach the FMU whole: the step does not change the result)
     h_max: float = 2.0e-5  # internal integrator step bound [s] (FMU parameter h_max)
+    mesh_steps: int = 0  # > 0: the step bound at a point is min(h_max, Tm / mesh_steps) (the mesh
+    #                      period resolved by that many steps, see :meth:`step_bound`); 0: h_max
     lle_periods: int = 0  # periods of the largest Lyapunov exponent (library period map) at points
     #                       with no period <= n_max; 0: the 0-1 test alone decides
     tol: float = 1e-2  # Poincaré clustering tolerance, fraction of the attractor size
@@ -90,7 +92,8 @@ class Settings:
                 raise ValueError(f"settings.{name} = {getattr(self, name)!r} s: must be in [0, 1e4] s")
         if not 1e-8 <= self.h_max <= 1e-3:
             raise ValueError(f"settings.h_max = {self.h_max!r} s: the step bound must be in [1e-8, 1e-3] s")
-        counts = ("n_poincare", "n_window", "samples_per_T", "steps_per_T", "lle_periods", "n_poincare_min")
+        counts = ("n_poincare", "n_window", "samples_per_T", "steps_per_T", "lle_periods", "n_poincare_min",
+                  "mesh_steps")
         for name in counts:
             if not 0 <= getattr(self, name) <= 100_000:
                 raise ValueError(f"settings.{name} = {getattr(self, name)!r}: must be in [0, 100000]")
@@ -111,6 +114,13 @@ class Settings:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    def step_bound(self, p: Parameters) -> float:
+        """The integrator's step bound at the point ``p`` [s]: ``h_max``, or with ``mesh_steps``
+        the smaller of ``h_max`` and Tm / mesh_steps, so that a large ``h_max`` (set by the fastest
+        mode at low speed) still resolves the mesh excitation e(t) of eq. (4) at high speed. The
+        FMU and the library then take h = Tm / ceil(Tm / bound) (:func:`gearbox_fmu.grid_step`)."""
+        return self.h_max if self.mesh_steps <= 0 else min(self.h_max, p.Tm / self.mesh_steps)
 
 
 @dataclass
@@ -165,7 +175,7 @@ class LibraryRunner:
         t0 = time.perf_counter()
         n_tr, n_tot = periods(p, t_transient, st)
         tw = window_times(p, st, n_tot)
-        sol = solve(p, n_tot * p.T, y0=y0, t_eval=tw, t_transient=(n_tr + 1) * p.T, h_max=st.h_max)
+        sol = solve(p, n_tot * p.T, y0=y0, t_eval=tw, t_transient=(n_tr + 1) * p.T, h_max=st.step_bound(p))
         if not sol.success:
             raise RuntimeError(f"integration diverged at {describe(p)}")
         if len(sol.tP) != st.n_poincare:
@@ -218,7 +228,7 @@ def fmu_params(p: Parameters, y0: np.ndarray | None, st: Settings) -> dict[str, 
     has the drift-free rigid-body speed; a given state starts the point with init_mode 1.
     """
     values: dict[str, float] = {k: float(v) for k, v in p.as_dict().items()}
-    values["h_max"] = st.h_max
+    values["h_max"] = st.step_bound(p)
     if y0 is None:
         values["init_mode"] = 0
         values["dpsi0"] = 0.0
@@ -408,7 +418,7 @@ def classify(r: PointResult, st: Settings) -> dict:
         if mo.n is None and st.lle_periods > 0:
             from cosim.analysis import largest_lyapunov
 
-            m = gearbox_period_map(p, st.h_max)
+            m = gearbox_period_map(p, st.step_bound(p))
             n_align = 20  # align the separation first: unbiased on periodic orbits
             ref = r.P[:, :16] if st.lle_on_record and len(r.P) > n_align + 1 else None
             n_lle = st.lle_periods if ref is None else min(st.lle_periods, len(ref) - n_align - 1)

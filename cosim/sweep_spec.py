@@ -133,7 +133,7 @@ def point_cost(base: Parameters, control: str, st: Settings):
 
     def cost(value: float) -> float:
         p = point_params(base, control, value)
-        h = grid_step(p.Tm, st.h_max)
+        h = grid_step(p.Tm, st.step_bound(p))
         steps = periods(p, st.t_transient_cont, st)[1] * p.T / h
         return steps * (1.0 + CROSSING_STEPS * h / p.Tm) + POINT_OVERHEAD_STEPS
 

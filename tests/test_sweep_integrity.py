@@ -240,6 +240,7 @@ def test_sigkill_of_the_main_process_leaves_no_worker(tmp_path, fmu_path):
     [
         (["--axis", "omega1=50,60", "--t-transient", "inf"], "t_transient"),
         (["--axis", "omega1=50,60", "--h-max", "1e-300"], "h_max"),
+        (["--axis", "omega1=50,60", "--mesh-steps", "-1"], "mesh_steps"),
         (["--axis", "omega1=50:60:100000000000"], "omega1"),
         (["--axis", "omega1=50,60", "--periods", "-3"], "n_poincare"),
         (["--axis", "omega1=50,nan"], "omega1"),
@@ -371,3 +372,33 @@ def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_noth
         np.testing.assert_allclose(pf.P, ps.P, rtol=1e-9, atol=1e-12)
     finally:
         r.close()
+
+
+@pytest.mark.parametrize("omega1", [60.0, 150.0, 880.0])
+def test_the_maps_step_bound_keeps_a_periodic_orbit(omega1):
+    """The maps' step bound (h_max 5e-5 s, at least 12 steps per mesh period) moves the δ
+    extremes of a 1T orbit by less than 1e-3 of its δ range (the classification's tolerance is
+    1e-2) against a 4 times finer step; the FMU gets that bound as its h_max."""
+    from cosim.maps import MAP_SETTINGS
+    from cosim.studies import fmu_params
+    from gearbox_fmu import solve
+    from gearbox_fmu.parameters import Parameters
+
+    p = Parameters(omega1=omega1)
+    h = MAP_SETTINGS.step_bound(p)
+    assert h == min(5e-5, p.Tm / 12) and fmu_params(p, None, MAP_SETTINGS)["h_max"] == h
+    n = math.ceil(1.0 / p.T) + 20
+    coarse, fine = (solve(p, n * p.T, t_transient=(n - 20) * p.T, h_max=s) for s in (h, h / 4))
+    span = fine.delta_max - fine.delta_min
+    assert abs(coarse.delta_max - fine.delta_max) < 1e-3 * span
+    assert abs(coarse.delta_min - fine.delta_min) < 1e-3 * span
+
+
+def test_the_map_settings_stand_for_the_full_studies():
+    """The maps' settings are the full reproduction's sweep settings but for the settling,
+    extrapolation, LLE-along-the-record and step-bound fields (bench_map's reference)."""
+    from cosim.maps import MAP_SETTINGS, study_settings
+    from cosim.reproduce import make_plan
+
+    assert study_settings(MAP_SETTINGS) == make_plan(False).sweep_settings
+    assert MAP_SETTINGS != make_plan(False).sweep_settings
