@@ -8,7 +8,8 @@ resumable store, then in the same run and on the same workers:
   transients and 100 Poincaré periods: the Table 1 row of the map, by the studies' method), and
   the share of points where the map's motion and impact classes equal the study's (both branches);
 - the Fig. 7 sweep again with a 0.1 s longer transient: how far the reference reproduces itself
-  where attractors coexist (the ceiling of any agreement with it);
+  where attractors coexist (the ceiling of any agreement with it), and the map's agreement at
+  the points where the reference keeps its classes;
 - the fixed-settings grid: ``--grid`` independent points from the equilibrium (4 s + 100 T);
 
 and prints the cost per point of each (wall x workers / points), the map's points/s, the
@@ -16,8 +17,13 @@ simulated time per point (transient, record, LLE) beside the floor the classific
 whatever the transient, and the estimated time of the full 200 x 100 map and of a 1000 x 500 map
 on N workers.
 
+With ``--reset-angle`` the map and both references start every continued point with the free
+rotation's angle ψ at 0 (:func:`cosim.studies.continue_state`): the history variable that
+differs between a map and a sweep whose points ran for different times.
+
     .venv/bin/python benchmarks/bench_map.py [--preset omega-er] [--rows 100] [--workers 2]
         [--store results/maps/omega-er] [--scheduler tcp://host:8786] [--figure map.png]
+        [--reset-angle]
 """
 
 from __future__ import annotations
@@ -71,6 +77,8 @@ def main() -> None:
     ap.add_argument("--figure", type=Path, default=None, help="write the map PNG here")
     ap.add_argument("--grid", type=int, default=24, help="points of the fixed-settings grid (0: skip)")
     ap.add_argument("--no-compare", action="store_true", help="skip the Fig. 7 sweep at the map's speeds")
+    ap.add_argument("--reset-angle", action="store_true",
+                    help="map and references start every continued point with the free rotation's angle at 0")
     ap.add_argument("--no-self-check", dest="self_check", action="store_false",
                     help="skip the Fig. 7 sweep rerun with a 0.1 s longer transient (the reference's spread)")
     a = ap.parse_args()
@@ -82,6 +90,8 @@ def main() -> None:
     lo = max(0, min(i_ref - a.rows // 2, len(y_all) - a.rows))
     rows = tuple(y_all[lo : lo + a.rows])
     spec = dataclasses.replace(full, axes={xname: full.axes[xname], yname: rows})
+    if a.reset_angle:
+        spec = dataclasses.replace(spec, settings=dataclasses.replace(spec.settings, reset_angle=True))
     tmp = tempfile.TemporaryDirectory(prefix="bench-map-")
     store = a.store or Path(tmp.name) / "map"
     print(f"map {a.preset}: {spec.shape[1]} x {spec.shape[2]} points x 2 branches = {spec.n_points}; "

@@ -81,6 +81,8 @@ class Settings:
     #                              integrated; lle_periods then at most the record less n_align)
     extrapolate: bool = False  # with settle_tol > 0: jump to the fixed point of the fitted Poincaré
     #                            map when the transient converges slowly (cosim.settle)
+    reset_angle: bool = False  # a continued point starts with the free rotation's angle ψ at 0 (else
+    #                            ψ is carried on: it grows within each point, see continue_state)
 
     def __post_init__(self) -> None:
         for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol"):
@@ -115,12 +117,26 @@ class Settings:
     def as_dict(self) -> dict:
         return asdict(self)
 
+    def identity(self) -> dict:
+        """The settings that define a sweep's results (a store's hash): :meth:`as_dict` without
+        the fields added after stores were written (:data:`LATER_FIELDS`) while they hold their
+        default, which is the earlier behaviour, so that those stores still open and resume."""
+        d = self.as_dict()
+        for name in LATER_FIELDS:
+            if d[name] == Settings.__dataclass_fields__[name].default:
+                del d[name]
+        return d
+
     def step_bound(self, p: Parameters) -> float:
         """The integrator's step bound at the point ``p`` [s]: ``h_max``, or with ``mesh_steps``
         the smaller of ``h_max`` and Tm / mesh_steps, so that a large ``h_max`` (set by the fastest
         mode at low speed) still resolves the mesh excitation e(t) of eq. (4) at high speed. The
         FMU and the library then take h = Tm / ceil(Tm / bound) (:func:`gearbox_fmu.grid_step`)."""
         return self.h_max if self.mesh_steps <= 0 else min(self.h_max, p.Tm / self.mesh_steps)
+
+
+#: Settings fields that earlier versions did not have; at their default they change nothing
+LATER_FIELDS = ("mesh_steps", "reset_angle")
 
 
 @dataclass
@@ -249,22 +265,29 @@ def rigid_coordinate(p: Parameters, y: np.ndarray, rates: bool = True) -> float:
     return float(w @ q / (w @ np.array([1.0, 1.0, n, n])))
 
 
-def continue_state(y_end: np.ndarray, p_new: Parameters) -> np.ndarray:
+def continue_state(y_end: np.ndarray, p_new: Parameters, reset_angle: bool = False) -> np.ndarray:
     """Start state for the next point of a sweep: the previous end state, with the free rotation
     (spec "The free rotation") reset: its speed set to the new parameters' drift-free value,
-    and, when rb1 = rb2 and z1 = z2 (every angle then has period 2π), its angle brought back by
-    whole turns. The elastic coordinates (bearings, twists, δ) are passed on unchanged.
+    and its angle ψ brought back by whole turns when rb1 = rb2 and z1 = z2 (every angle then has
+    period 2π), or with ``reset_angle`` set to 0. The elastic coordinates (bearings, twists, δ)
+    are passed on unchanged.
 
     Without the reset the free rotation carries, from point to point, the speed the eccentric
     inertia terms give it at large amplitudes (measured: up to ~40 rad/s near ω = 650 rad/s),
-    and the angle then grows without bound along a long sweep.
+    and the angle then grows without bound along a long sweep. Within a point the same terms
+    still accelerate it, so ψ, the phase of the gears against the time-based excitations (e(t),
+    the torques), changes by a t²/2 per point: a history variable that depends on how long each
+    point ran, and that selects the attractor where several coexist (``benchmarks/bench_map.py
+    --reset-angle``).
     """
     y = np.array(y_end, float)
     dw = drift_free_speed(p_new) - rigid_coordinate(p_new, y, rates=True)
     y[8:] += rigid_mode_speeds(p_new, dw)
-    if p_new.rb1 == p_new.rb2 and p_new.z1 == p_new.z2:
+    if reset_angle:
+        y[:8] -= rigid_mode_speeds(p_new, rigid_coordinate(p_new, y, rates=False))  # (same shape for angles)
+    elif p_new.rb1 == p_new.rb2 and p_new.z1 == p_new.z2:
         k = round(rigid_coordinate(p_new, y, rates=False) / (2 * math.pi))
-        y[:8] -= rigid_mode_speeds(p_new, 2 * math.pi * k)  # (same shape for angles)
+        y[:8] -= rigid_mode_speeds(p_new, 2 * math.pi * k)
     return y
 
 

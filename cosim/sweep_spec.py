@@ -291,7 +291,7 @@ class SweepSpec:
         return {
             "axes": [{"name": n, "values": list(v), "unit": si_unit(n)} for n, v in self.axes.items()],
             "base": self.base.as_dict(),
-            "settings": self.settings.as_dict(),
+            "settings": self.settings.identity(),
             "fmu": Path(self.fmu).name,
             "fmu_guid": fmu_guid(self.fmu),
             "continuation": self.continuation,

@@ -109,7 +109,7 @@ def _run_points(task: Task, emit, init: str) -> None:
             run = runner(st, task.fmu)
             if y0 is None:
                 position = 0
-            start = start_state(p, init) if y0 is None else continue_state(y0, p)
+            start = start_state(p, init) if y0 is None else continue_state(y0, p, st.reset_angle)
             t_tr = st.t_transient if y0 is None else st.t_transient_cont
             if st.settle_tol > 0:
                 r, classes, rst = run_settled(run, p, start, t_tr, st)

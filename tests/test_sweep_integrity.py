@@ -402,3 +402,21 @@ def test_the_map_settings_stand_for_the_full_studies():
 
     assert study_settings(MAP_SETTINGS) == make_plan(False).sweep_settings
     assert MAP_SETTINGS != make_plan(False).sweep_settings
+
+
+def test_later_settings_fields_at_their_default_leave_the_hash_alone():
+    """Stores written before ``mesh_steps`` and ``reset_angle`` existed still open: at their
+    defaults those fields are not in the definition; set, they are, and the hash changes."""
+    from cosim.studies import LATER_FIELDS, continue_state, rigid_coordinate
+    from gearbox_fmu.parameters import Parameters
+
+    base = SweepSpec({"omega1": (300.0, 310.0)}, settings=Settings())
+    assert not set(LATER_FIELDS) & set(base.definition()["settings"])
+    for change in ({"mesh_steps": 12}, {"reset_angle": True}):
+        other = SweepSpec({"omega1": (300.0, 310.0)}, settings=dataclasses.replace(Settings(), **change))
+        assert set(change) <= set(other.definition()["settings"]) and other.digest() != base.digest()
+    p = Parameters(omega1=310.0)
+    y = np.zeros(16)
+    y[[0, 3, 6, 7]] = 0.3  # a turned free rotation
+    assert abs(rigid_coordinate(p, continue_state(y, p, reset_angle=True), rates=False)) < 1e-15
+    assert rigid_coordinate(p, continue_state(y, p), rates=False) == pytest.approx(0.3)
