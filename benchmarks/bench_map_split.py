@@ -1,0 +1,172 @@
+"""Benchmark: where a map point's worker time goes (the kernel, FMI, the classification).
+
+Three measurements, all in this process, on this machine, in the same run:
+
+1. **The kernel**: the library integrator (the same compiled steps the FMU takes) over 1 s of
+   simulated time after 0.5 s of transient, at speeds across the maps' range, at the maps' step
+   bound and at the studies' 2e-5 s (best of 3, samples at T only). Printed: ms per simulated
+   second, grid steps and located crossings of δ = ±b per second, and the least-squares fit
+   ``time = a · steps + c · crossings``.
+2. **FMI**: one FMU point through the harness (:class:`cosim.studies.FMURunner`) with a 6-period
+   window at T/8 and at T/320: the cost of one communication step (fmpy → pythonfmu → the
+   stepper → outputs read back and recorded), and of the smallest run (reset, parameters,
+   start state, initialisation, 2 periods).
+3. **One row**: the up branch of the (ω, e_r) map's Table-1 row (200 points, the map's
+   settings) run in this process, with the time of the FMU runs, the classification, its LLE and
+   the extrapolation fits summed; the kernel's share estimated from (1) and each point's
+   simulated time.
+
+    .venv/bin/python benchmarks/bench_map_split.py [--points 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import math
+import os
+import time
+
+import numpy as np
+
+SPEEDS = (60.0, 150.0, 300.0, 500.0, 650.0, 800.0, 900.0)
+
+
+def kernel_rates(step_bound) -> list[tuple[float, float, float, float]]:
+    """(ω, steps/s, crossings/s, s per simulated s) at each of SPEEDS with ``step_bound(p)``."""
+    from gearbox_fmu import grid_step, solve
+    from gearbox_fmu.parameters import Parameters
+
+    out = []
+    for w in SPEEDS:
+        p = Parameters(omega1=w)
+        hb = step_bound(p)
+        y = solve(p, 0.5, t_eval=np.array([0.5]), h_max=hb).yP[-1]  # (compiles; a transient)
+        best, nc = math.inf, 0
+        for _ in range(3):
+            t0 = time.perf_counter()
+            s = solve(p, 1.0, y0=y, t_eval=np.array([1.0]), h_max=hb)
+            best, nc = min(best, time.perf_counter() - t0), s.n_crossings
+        out.append((w, 1.0 / grid_step(p.Tm, hb), float(nc), best))
+    return out
+
+
+def fmi_costs() -> tuple[float, float]:
+    """(s per communication step, s per smallest run) through FMURunner at 300 rad/s."""
+    from cosim.maps import MAP_SETTINGS
+    from cosim.studies import FMURunner, Settings
+    from gearbox_fmu.parameters import Parameters
+
+    r = FMURunner()
+    try:
+        p = Parameters(omega1=300.0)
+        y = r.run_point(p, None, 1.0, Settings(n_poincare=8, n_window=1, samples_per_T=8)).y_end
+
+        def best(st) -> float:
+            b = math.inf
+            for _ in range(5):
+                t0 = time.perf_counter()
+                r.run_point(p, y, 0.0, st)
+                b = min(b, time.perf_counter() - t0)
+            return b
+
+        base = dataclasses.replace(MAP_SETTINGS, n_poincare=6, n_window=6, settle_tol=0.0, lle_periods=0)
+        coarse = best(dataclasses.replace(base, samples_per_T=8))
+        fine = best(dataclasses.replace(base, samples_per_T=320))
+        small = best(dataclasses.replace(base, n_poincare=2, n_window=1, samples_per_T=8))
+        return (fine - coarse) / (6 * (320 - 8)), small
+    finally:
+        r.close()
+
+
+def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
+    """Seconds per part over the up branch of the Table-1 row, points, total, the records."""
+    import cosim.analysis as analysis
+    import cosim.settle as settle
+    from cosim.maps import PRESETS
+    from cosim.studies import FMURunner
+    from cosim.sweep_tasks import run_task
+
+    acc: dict[str, float] = collections.defaultdict(float)
+    saved = []
+
+    def timed(owner, name: str, key: str) -> None:
+        f = getattr(owner, name)
+        saved.append((owner, name, f))
+
+        def g(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[key] += time.perf_counter() - t0
+
+        setattr(owner, name, g)
+
+    timed(FMURunner, "run_point", "FMU runs (kernel + FMI)")
+    timed(settle, "classify", "classification (incl. LLE)")
+    timed(analysis, "largest_lyapunov", "  of which the LLE")
+    timed(settle, "jump", "extrapolation fits")
+    try:
+        full = PRESETS["omega-er"]()
+        spec = dataclasses.replace(full, axes={"omega1": full.axes["omega1"][:n_points], "er": (30e-6,)})
+        tasks = [t for t in spec.tasks(set()) if t.labels[0] == "up"]
+        recs: list = []
+        run_task(tasks[0], lambda r: None)  # warm: imports, the FMU instance, compiled kernels
+        recs.clear()
+        t0 = time.perf_counter()
+        acc.clear()
+        for t in tasks:
+            run_task(t, recs.append)
+        return dict(acc), len(recs), time.perf_counter() - t0, recs
+    finally:
+        for owner, name, f in saved:
+            setattr(owner, name, f)
+
+
+def main() -> None:
+    from cosim.maps import MAP_SETTINGS, study_settings
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--points", type=int, default=200, help="speeds of the row (from 50 rad/s up)")
+    a = ap.parse_args()
+    print(f"cpu_count {os.cpu_count()}; load {os.getloadavg()[0]:.1f}")
+    fits = {}
+    for name, st in (("maps' step", MAP_SETTINGS), ("studies' 2e-5 s", study_settings())):
+        rows = kernel_rates(st.step_bound)
+        A = np.array([[s, c] for _, s, c, _ in rows])
+        coef, *_ = np.linalg.lstsq(A, np.array([t for *_, t in rows]), rcond=None)
+        fits[name] = rows
+        print(f"kernel at the {name}: " + "; ".join(
+            f"{w:.0f} rad/s {t * 1e3:.1f} ms/s ({s / 1e3:.1f}k steps, {c / 1e3:.2f}k crossings)"
+            for w, s, c, t in rows))
+        print(f"  fit: {coef[0] * 1e6:.3f} µs per grid step + {coef[1] * 1e6:.2f} µs per located crossing")
+    per_step, per_run = fmi_costs()
+    print(f"FMI: {per_step * 1e6:.1f} µs per communication step (the window's T/160 sample costs "
+          f"~1 µs of integration); {per_run * 1e3:.2f} ms for the smallest run (reset, parameters, "
+          "state, initialisation, 2 periods)")
+    acc, n, total, recs = row_split(a.points)
+    w = np.array([r["params"]["omega1"] for r in recs])
+    T = 2 * np.pi / w
+    n_tr = np.array([max(r.get("n_transient", 0), 0) for r in recs])
+    n_rec = np.array([max(r.get("n_periods", 0), 0) for r in recs])
+    lle = np.array([math.isfinite(r.get("lle", math.nan)) for r in recs]) * np.maximum(n_rec - 1, 0)
+    sim = (n_tr + n_rec + lle) * T
+    ws, ts = np.array([r[0] for r in fits["maps' step"]]), np.array([r[3] for r in fits["maps' step"]])
+    rate = np.interp(w, ws, ts)  # s per simulated s at each point's speed
+    k_runs, k_lle = float(np.sum((n_tr + n_rec) * T * rate)), float(np.sum(lle * T * rate))
+    print(f"the up branch of the Table-1 row: {n} points in {total:.2f} s "
+          f"({total / n * 1e3:.1f} ms per point, {sim.mean():.2f} s simulated per point)")
+    for k, v in acc.items():
+        print(f"  {k:<30s} {v / n * 1e3:6.1f} ms per point ({v / total:.0%})")
+    fmu = acc.get("FMU runs (kernel + FMI)", 0.0)
+    rest = fmu - k_runs
+    print(f"  estimated from the kernel's rates x simulated time: the kernel in the FMU runs "
+          f"{k_runs / n * 1e3:.1f} ms per point ({k_runs / total:.0%}), FMI and harness "
+          f"{rest / n * 1e3:.1f} ms "
+          f"({rest / total:.0%}); the LLE neighbour's kernel {k_lle / n * 1e3:.1f} ms ({k_lle / total:.0%})")
+
+
+if __name__ == "__main__":
+    main()
