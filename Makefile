@@ -40,6 +40,7 @@ bench: fmu
 	$(BIN)/python benchmarks/bench_sweep_scale.py
 	$(BIN)/python benchmarks/bench_sweep.py --points 86
 	$(BIN)/python benchmarks/bench_orbits.py
+	$(BIN)/python benchmarks/bench_map_split.py
 
 clean:
 	rm -rf build results
