@@ -273,6 +273,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--h-max", type=float, default=None, help="FMU integrator step bound [s]")
     p.add_argument("--mesh-steps", type=int, default=None,
                    help="at least this many integrator steps per mesh period (0: h-max alone)")
+    p.add_argument("--reset-angle", action="store_true",
+                   help="continued points start with the free rotation's angle at 0 (default: carried on)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (0: this process)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--store", type=Path, required=True, help="store folder (created; resumed if it exists)")
@@ -317,6 +319,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
             "samples_per_T": args.samples_per_T,
             "h_max": args.h_max,
             "mesh_steps": args.mesh_steps,
+            "reset_angle": True if args.reset_angle else None,
         }.items()
         if v is not None
     }

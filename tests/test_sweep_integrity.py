@@ -420,3 +420,18 @@ def test_later_settings_fields_at_their_default_leave_the_hash_alone():
     y[[0, 3, 6, 7]] = 0.3  # a turned free rotation
     assert abs(rigid_coordinate(p, continue_state(y, p, reset_angle=True), rates=False)) < 1e-15
     assert rigid_coordinate(p, continue_state(y, p), rates=False) == pytest.approx(0.3)
+
+
+def test_the_cli_sets_the_step_rule_and_the_angle_reset():
+    import argparse
+
+    from cosim.sweep import add_parser, spec_from_args
+
+    ap = argparse.ArgumentParser()
+    add_parser(ap.add_subparsers())
+    base = ["sweep", "--preset", "omega-er", "--quick", "--store", "unused"]
+    plain = spec_from_args(ap.parse_args(base))
+    reset = spec_from_args(ap.parse_args([*base, "--reset-angle", "--mesh-steps", "16"]))
+    assert not plain.settings.reset_angle and plain.settings.mesh_steps == 12  # the preset's
+    assert reset.settings.reset_angle and reset.settings.mesh_steps == 16
+    assert reset.digest() != plain.digest()
