@@ -49,10 +49,12 @@ QUICK_SHAPE = (24, 12)
 #: period: at 60, 150 and 880 rad/s a 1T orbit's δ extremes move by 5e-6, 1.4e-5 and 2.4e-4 of
 #: their range against a 4 times finer step (tests/test_sweep_integrity.py asserts < 1e-3, a tenth
 #: of the classification's tolerance), with 2.5 times fewer steps than the studies' 2e-5 s below
-#: 420 rad/s
+#: 420 rad/s; a settled point keeps the studies' clock for the free rotation (cosim.settle), so that
+#: it hands on the angle ψ the studies' longer point would have
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
     settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True, h_max=5e-5, mesh_steps=12,
+    study_clock=True,
 )
 
 
@@ -61,7 +63,7 @@ def study_settings(st: Settings = MAP_SETTINGS) -> Settings:
     full record, the LLE from the end state, the studies' step (the reference of
     ``benchmarks/bench_map.py``; for :data:`MAP_SETTINGS`, the full reproduction's sweeps)."""
     return dataclasses.replace(st, settle_tol=0.0, extrapolate=False, lle_on_record=False,
-                               h_max=Settings.h_max, mesh_steps=0)
+                               h_max=Settings.h_max, mesh_steps=0, study_clock=False)
 
 
 #: fixed colours of the non-periodic classes

@@ -28,6 +28,17 @@ all of the orbit), enough for the period test (which needs 3 repetitions in the 
 point that did not settle, or whose short record does not confirm the period, records the full
 ``n_poincare`` (chaos and quasi-periodic motion keep the studies' count, the 0-1 test and the
 LLE their input).
+
+**The studies' clock** (``Settings.study_clock``). Continuation resets the free rotation's speed
+at every point but carries its angle ψ (:func:`cosim.studies.continue_state`), and within a
+point the eccentric terms accelerate it, so ψ, the phase of the gears against the time-based
+excitations, grows by about a t²/2 per point: a point that ends early hands on another ψ than
+the studies' fixed transient and full record would have, and where attractors coexist ψ selects
+one (``benchmarks/bench_map.py``). With the clock, a settled point's free rotation is advanced
+(:func:`advance_free_rotation`: a quadratic fitted to ψ at its Poincaré instants) by the periods
+it skipped: before its record by the transient periods it did not run, and before it is handed
+on (``y_end``) by the record periods it did not take. Only the free rotation moves; the elastic
+coordinates follow on the true flow, during the record and the next point's transient.
 """
 
 from __future__ import annotations
@@ -96,6 +107,27 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
     return None
 
 
+def advance_free_rotation(p: Parameters, P: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
+    """``y`` with its free rotation moved on by ``n`` periods T: ψ at the Poincaré instants of the
+    states ``P`` (rows one period apart, the last one ``y``'s instant) fitted by a quadratic in
+    time, extrapolated n T on; the angle and the speed shifted along the rigid mode."""
+    from gearbox_fmu.model import rigid_mode_speeds
+
+    from .studies import rigid_coordinate
+
+    if n <= 0 or len(P) < 4:
+        return np.array(y, float)
+    k = np.arange(len(P)) - (len(P) - 1)  # periods before the last instant
+    psi = np.array([rigid_coordinate(p, q, rates=False) for q in P])
+    c2, c1, _ = np.polyfit(k, psi, 2)
+    d_psi = c1 * n + c2 * n * n  # ψ(n) − ψ(0) of the fit
+    d_rate = 2.0 * c2 * n / p.T
+    out = np.array(y, float)
+    out[:8] += rigid_mode_speeds(p, d_psi)  # (the same shape for angles)
+    out[8:] += rigid_mode_speeds(p, d_rate)
+    return out
+
+
 def run_settled(
     runner: PointRunner, p: Parameters, y0: np.ndarray | None, t_cap: float, st: Settings
 ) -> tuple[PointResult, dict, Settings]:
@@ -146,11 +178,15 @@ def run_settled(
         k = min(st.n_poincare, max(st.n_poincare_min, 8 * n))
         w = min(st.n_window, max(2, n), k)  # n periods of a settled nT orbit cover all of it
         out_st = dataclasses.replace(st, n_poincare=k, n_window=w, n_poincare_min=min(8, k))
+        if st.study_clock:  # the transient periods it did not run
+            y = advance_free_rotation(p, r.P[:, :16], y, n_cap - done)
     r = runner.run_point(p, y, 0.0, out_st)
     c = classify(r, out_st)
     if n is not None and c["n"] < 0 and out_st.n_poincare < st.n_poincare:  # not confirmed: full count
         out_st, done = st, done + len(r.P)  # the short record was more transient
         r = runner.run_point(p, r.y_end, 0.0, st)
         c = classify(r, st)
+    if n is not None and st.study_clock:  # hand on the free rotation of a full record
+        r.y_end = advance_free_rotation(p, r.P[:, :16], r.y_end, st.n_poincare - len(r.P))
     c.update(n_transient=done, n_periods=len(r.P), settled=-1 if n is None else n, jumps=jumps)
     return r, c, out_st

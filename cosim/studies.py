@@ -83,6 +83,9 @@ class Settings:
     #                            map when the transient converges slowly (cosim.settle)
     reset_angle: bool = False  # a continued point starts with the free rotation's angle ψ at 0 (else
     #                            ψ is carried on: it grows within each point, see continue_state)
+    study_clock: bool = False  # with settle_tol > 0: a settled point's free rotation is advanced, before
+    #                            its record and before it is handed on, to where the fixed transient and
+    #                            full record would have left it (cosim.settle.advance_free_rotation)
 
     def __post_init__(self) -> None:
         for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol"):
@@ -136,7 +139,7 @@ class Settings:
 
 
 #: Settings fields that earlier versions did not have; at their default they change nothing
-LATER_FIELDS = ("mesh_steps", "reset_angle")
+LATER_FIELDS = ("mesh_steps", "reset_angle", "study_clock")
 
 
 @dataclass

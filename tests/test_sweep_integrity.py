@@ -435,3 +435,40 @@ def test_the_cli_sets_the_step_rule_and_the_angle_reset():
     assert not plain.settings.reset_angle and plain.settings.mesh_steps == 12  # the preset's
     assert reset.settings.reset_angle and reset.settings.mesh_steps == 16
     assert reset.digest() != plain.digest()
+
+
+def test_the_studies_clock_moves_only_the_free_rotation():
+    """advance_free_rotation extrapolates ψ at the Poincaré instants by its fitted quadratic and
+    moves the angle and speed along the rigid mode only; a settled continued point with
+    ``study_clock`` keeps its classes and hands on a turned free rotation."""
+    from cosim.settle import advance_free_rotation, run_settled
+    from cosim.studies import FMURunner, continue_state, rigid_coordinate
+    from gearbox_fmu.model import rigid_mode_speeds
+    from gearbox_fmu.parameters import Parameters
+
+    p = Parameters(omega1=300.0)
+    rng = np.random.default_rng(1)
+    base = rng.normal(size=16) * 1e-6
+    k = np.arange(-11, 1)
+    P = np.array([base + np.concatenate([rigid_mode_speeds(p, 0.2 + 0.01 * j + 3e-4 * j * j), np.zeros(8)])
+                  for j in k])
+    y = advance_free_rotation(p, P, P[-1], 10)
+    assert rigid_coordinate(p, y, rates=False) - rigid_coordinate(p, P[-1], rates=False) == pytest.approx(
+        0.01 * 10 + 3e-4 * 100, rel=1e-9)
+    assert rigid_coordinate(p, y) - rigid_coordinate(p, P[-1]) == pytest.approx(2 * 3e-4 * 10 / p.T, rel=1e-9)
+    from cosim.analysis.gearbox import observables
+
+    O = observables(p, np.zeros(2), np.vstack([y, P[-1]]))  # bearings and twists stay (δ holds ρ cos φ)
+    np.testing.assert_allclose(O[0, 2:], O[1, 2:], rtol=0, atol=1e-12)
+    r = FMURunner()
+    try:
+        q, p = Parameters(omega1=300.0), Parameters(omega1=304.0)
+        y0 = r.run_point(q, None, 3.0, Settings(n_poincare=8, n_window=1, samples_per_T=8)).y_end
+        y0 = continue_state(y0, p)
+        plain = run_settled(r, p, y0, 1.0, SETTLE)
+        clock = run_settled(r, p, y0, 1.0, dataclasses.replace(SETTLE, study_clock=True))
+        assert clock[1]["motion"] == plain[1]["motion"] == "1T" and clock[1]["impact"] == plain[1]["impact"]
+        psi = [rigid_coordinate(p, run[0].y_end, rates=False) for run in (clock, plain)]
+        assert psi[0] != psi[1]
+    finally:
+        r.close()
