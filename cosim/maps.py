@@ -7,8 +7,9 @@ point from its neighbour's end state as the studies do, one chunk (one task) per
 branch, so a map has 2 × 200 × 100 = 40 000 points. The classification settings are the
 studies' (:data:`MAP_SETTINGS`; :func:`study_settings` gives the studies' own), with a transient
 that ends when the Poincaré sequence has settled (:mod:`cosim.settle`; capped at the studies'
-fixed transient), a short record for a settled periodic point, and a step bound of 5e-5 s with
-at least 12 steps per mesh period instead of the studies' 2e-5 s::
+fixed transient), a short record for a settled periodic point, the studies' clock for the free
+rotation (a settled point's angle ψ advanced by the periods it skipped), and a step bound of
+5e-5 s with at least 12 steps per mesh period instead of the studies' 2e-5 s::
 
     gearbox-cosim sweep --preset omega-er --store results/maps/omega-er     # STORE/maps.png
     gearbox-cosim sweep --preset omega-Tdr --store results/maps/omega-Tdr
