@@ -121,11 +121,10 @@ def main() -> None:
         print(f"wrote {res.plot_maps(a.figure)}")
     per_fig7 = per_grid = float("nan")
     if not a.no_compare:
-        from cosim.maps import study_settings
+        from cosim.maps import study_row
 
-        fixed = study_settings(spec.settings)
-        ref = SweepSpec({xname: full.axes[xname]}, Parameters(), fixed, fmu=spec.fmu, continuation=xname,
-                        n_chunks=spec.n_chunks)  # the same chunks: the same history along ω
+        ref = study_row(spec)  # Table 1's row; the same chunks: the same history along ω
+        fixed = ref.settings
         t1 = time.perf_counter()
         ref_store = a.store.parent / (a.store.name + "-fig7") if a.store else Path(tmp.name) / "fig7"
         r7 = run_sweep(ref, ref_store, scheduler=a.scheduler, workers=a.workers,

@@ -7,6 +7,7 @@ share of points where the map's motion and impact classes equal the sweep's. The
 is what ``bench_map.py`` checks; other rows show whether the agreement holds away from it.
 
     .venv/bin/python benchmarks/bench_map_rows.py results/maps/omega-er --rows 20e-6 300e-6
+        [--preset omega-er] [--workers 2]
 """
 
 from __future__ import annotations
@@ -20,34 +21,30 @@ from pathlib import Path
 def main() -> None:
     import json
 
-    from cosim.maps import study_settings
-    from cosim.studies import DEFAULT_FMU, Settings
+    from cosim.maps import PRESETS, study_row
+    from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
     from cosim.sweep_result import SweepResult
-    from cosim.sweep_spec import SweepSpec
-    from gearbox_fmu.parameters import Parameters
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("store", type=Path, help="a map's store (gearbox-cosim sweep --preset ... --store)")
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="omega-er", help="the preset that made it")
     ap.add_argument("--rows", type=float, nargs="+", required=True, help="values of the second axis (SI)")
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args()
+    spec = PRESETS[a.preset](fmu=str(DEFAULT_FMU))
+    if json.loads((a.store / "manifest.json").read_text())["hash"] != spec.digest():
+        raise SystemExit(f"{a.store} was not made by --preset {a.preset} with this code and FMU")
     ds = SweepResult.load(a.store).ds
-    spec = json.loads((a.store / "manifest.json").read_text())["spec"]
-    xname, yname = spec["axes"][0]["name"], spec["axes"][1]["name"]
-    x = tuple(float(v) for v in ds[xname].values)
-    st = study_settings(Settings(**spec["settings"]))
-    base = Parameters(**spec["base"])
+    yname = spec.names[1]
     with tempfile.TemporaryDirectory(prefix="map-rows-") as tmp:
         for i, v in enumerate(a.rows):
             row = ds.sel({yname: v}, method="nearest")
             y = float(row[yname])
             if abs(y - v) > 1e-9 * max(abs(v), 1.0):
                 raise SystemExit(f"{yname}={v:g} is not a row of the map (nearest: {y:g})")
-            ref = SweepSpec({xname: x}, base.replace(**{yname: y}), st, fmu=str(DEFAULT_FMU),
-                            continuation=xname, n_chunks=spec["n_chunks"])
             t0 = time.perf_counter()
-            r = run_sweep(ref, Path(tmp) / f"row{i}", workers=a.workers,
+            r = run_sweep(study_row(spec, y), Path(tmp) / f"row{i}", workers=a.workers,
                           desc=f"studies' sweep, {yname}={y:g}")
             d = r.result().ds
             sm = row.motion.values == d.motion.values

@@ -59,6 +59,16 @@ MAP_SETTINGS = Settings(
 )
 
 
+def study_row(spec: SweepSpec, value: float | None = None) -> SweepSpec:
+    """The studies' 1-D sweep that a map's row stands for: along the map's continuation axis, at
+    the map's speeds, chunks and branches, with :func:`study_settings`, on the row ``value`` of
+    its second axis (the base parameters' value, Table 1's for a preset, when None)."""
+    xname, yname = spec.names
+    base = spec.base if value is None else spec.base.replace(**{yname: value})
+    return SweepSpec({xname: spec.axes[xname]}, base, study_settings(spec.settings), fmu=spec.fmu,
+                     continuation=xname, n_chunks=spec.n_chunks)
+
+
 def study_settings(st: Settings = MAP_SETTINGS) -> Settings:
     """The studies' fixed settings that the map settings ``st`` stand for: fixed transients, the
     full record, the LLE from the end state, the studies' step (the reference of

@@ -472,3 +472,14 @@ def test_the_studies_clock_moves_only_the_free_rotation():
         assert psi[0] != psi[1]
     finally:
         r.close()
+
+
+def test_a_map_row_stands_for_the_studies_sweep_on_that_row():
+    from cosim.maps import PRESETS, study_row, study_settings
+
+    spec = PRESETS["omega-er"]()
+    ref = study_row(spec)
+    assert ref.axes == {"omega1": spec.axes["omega1"]} and ref.base.er == 30e-6
+    assert ref.settings == study_settings(spec.settings) and ref.continuation == "omega1"
+    assert ref.n_chunks == spec.n_chunks and ref.branches == spec.branches
+    assert study_row(spec, 300e-6).base.er == 300e-6
