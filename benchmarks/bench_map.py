@@ -119,12 +119,12 @@ def main() -> None:
           f"{n_w} workers at this cost per simulated second")
     if a.figure:
         print(f"wrote {res.plot_maps(a.figure)}")
+    from cosim.maps import study_row
+
+    ref = study_row(spec)  # Table 1's row; the same chunks: the same history along ω
+    fixed = ref.settings  # the studies' settings, also those of the fixed-settings grid
     per_fig7 = per_grid = float("nan")
     if not a.no_compare:
-        from cosim.maps import study_row
-
-        ref = study_row(spec)  # Table 1's row; the same chunks: the same history along ω
-        fixed = ref.settings
         t1 = time.perf_counter()
         ref_store = a.store.parent / (a.store.name + "-fig7") if a.store else Path(tmp.name) / "fig7"
         r7 = run_sweep(ref, ref_store, scheduler=a.scheduler, workers=a.workers,
@@ -157,9 +157,6 @@ def main() -> None:
         up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
         print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")
     if a.grid > 0:
-        from cosim.maps import study_settings
-
-        fixed = study_settings(spec.settings)
         w = np.linspace(full.axes[xname][0], full.axes[xname][-1], a.grid)
         g = SweepSpec({xname: tuple(w)}, Parameters(), fixed, fmu=spec.fmu)
         t2 = time.perf_counter()

@@ -49,7 +49,15 @@ import numpy as np
 
 from gearbox_fmu.parameters import Parameters
 
-from .studies import PointResult, PointRunner, Settings, classify, periods
+from .studies import (
+    PointResult,
+    PointRunner,
+    Settings,
+    classify,
+    periods,
+    rigid_coordinate,
+    turn_free_rotation,
+)
 
 #: Poincaré samples of every transient block (the settle test: periods n <= 8; the fit of an
 #: extrapolation: up to 14 free coordinates); without extrapolation each next block doubles
@@ -111,21 +119,12 @@ def advance_free_rotation(p: Parameters, P: np.ndarray, y: np.ndarray, n: int) -
     """``y`` with its free rotation moved on by ``n`` periods T: ψ at the Poincaré instants of the
     states ``P`` (rows one period apart, the last one ``y``'s instant) fitted by a quadratic in
     time, extrapolated n T on; the angle and the speed shifted along the rigid mode."""
-    from gearbox_fmu.model import rigid_mode_speeds
-
-    from .studies import rigid_coordinate
-
     if n <= 0 or len(P) < 4:
         return np.array(y, float)
     k = np.arange(len(P)) - (len(P) - 1)  # periods before the last instant
     psi = np.array([rigid_coordinate(p, q, rates=False) for q in P])
     c2, c1, _ = np.polyfit(k, psi, 2)
-    d_psi = c1 * n + c2 * n * n  # ψ(n) − ψ(0) of the fit
-    d_rate = 2.0 * c2 * n / p.T
-    out = np.array(y, float)
-    out[:8] += rigid_mode_speeds(p, d_psi)  # (the same shape for angles)
-    out[8:] += rigid_mode_speeds(p, d_rate)
-    return out
+    return turn_free_rotation(p, y, c1 * n + c2 * n * n, 2.0 * c2 * n / p.T)  # ψ(n) − ψ(0), its rate
 
 
 def run_settled(

@@ -268,6 +268,15 @@ def rigid_coordinate(p: Parameters, y: np.ndarray, rates: bool = True) -> float:
     return float(w @ q / (w @ np.array([1.0, 1.0, n, n])))
 
 
+def turn_free_rotation(p: Parameters, y: np.ndarray, d_psi: float, d_rate: float = 0.0) -> np.ndarray:
+    """A copy of the state ``y`` with the free rotation's angle ψ moved by ``d_psi`` and its speed
+    by ``d_rate`` (input side), along the rigid mode: the elastic coordinates stay."""
+    out = np.array(y, float)
+    out[:8] += rigid_mode_speeds(p, d_psi)  # (the same shape for angles)
+    out[8:] += rigid_mode_speeds(p, d_rate)
+    return out
+
+
 def continue_state(y_end: np.ndarray, p_new: Parameters, reset_angle: bool = False) -> np.ndarray:
     """Start state for the next point of a sweep: the previous end state, with the free rotation
     (spec "The free rotation") reset: its speed set to the new parameters' drift-free value,
@@ -283,14 +292,13 @@ def continue_state(y_end: np.ndarray, p_new: Parameters, reset_angle: bool = Fal
     point ran, and that selects the attractor where several coexist (``benchmarks/bench_map.py
     --reset-angle``).
     """
-    y = np.array(y_end, float)
-    dw = drift_free_speed(p_new) - rigid_coordinate(p_new, y, rates=True)
-    y[8:] += rigid_mode_speeds(p_new, dw)
+    dw = drift_free_speed(p_new) - rigid_coordinate(p_new, y_end, rates=True)
+    y = turn_free_rotation(p_new, y_end, 0.0, dw)
     if reset_angle:
-        y[:8] -= rigid_mode_speeds(p_new, rigid_coordinate(p_new, y, rates=False))  # (same shape for angles)
-    elif p_new.rb1 == p_new.rb2 and p_new.z1 == p_new.z2:
+        return turn_free_rotation(p_new, y, -rigid_coordinate(p_new, y, rates=False))
+    if p_new.rb1 == p_new.rb2 and p_new.z1 == p_new.z2:
         k = round(rigid_coordinate(p_new, y, rates=False) / (2 * math.pi))
-        y[:8] -= rigid_mode_speeds(p_new, 2 * math.pi * k)
+        return turn_free_rotation(p_new, y, -2 * math.pi * k)
     return y
 
 
