@@ -9,7 +9,7 @@ studies' (:data:`MAP_SETTINGS`; :func:`study_settings` gives the studies' own), 
 that ends when the Poincaré sequence has settled (:mod:`cosim.settle`; capped at the studies'
 fixed transient), a short record for a settled periodic point, the studies' clock for the free
 rotation (a settled point's angle ψ advanced by the periods it skipped), and a step bound of
-5e-5 s with at least 12 steps per mesh period instead of the studies' 2e-5 s::
+1e-4 s with at least 12 steps per mesh period instead of the studies' 2e-5 s::
 
     gearbox-cosim sweep --preset omega-er --store results/maps/omega-er     # STORE/maps.png
     gearbox-cosim sweep --preset omega-Tdr --store results/maps/omega-Tdr
@@ -45,17 +45,19 @@ QUICK_SHAPE = (24, 12)
 #: with a transient that ends when settled (cosim.settle: within 1e-2 × the attractor's size,
 #: extrapolated to the fitted fixed point when it converges slowly; the cap is the studies' fixed
 #: transient), 16 (at least 8 n) Poincaré periods for a settled nT point, the LLE along the
-#: recorded Poincaré states (79 periods counted, the neighbour alone integrated), and a step bound
-#: of 5e-5 s (ω h = 0.33 for the fastest mode, 6554.5 rad/s) but at least 12 steps per mesh
-#: period: at 60, 150 and 880 rad/s a 1T orbit's δ extremes move by 5e-6, 1.4e-5 and 2.4e-4 of
-#: their range against a 4 times finer step (tests/test_sweep_integrity.py asserts < 1e-3, a tenth
-#: of the classification's tolerance), with 2.5 times fewer steps than the studies' 2e-5 s below
-#: 420 rad/s; a settled point keeps the studies' clock for the free rotation (cosim.settle), so that
-#: it hands on the angle ψ the studies' longer point would have
+#: recorded Poincaré states (79 periods counted, the neighbour alone integrated; stopped after 20
+#: once above 0.5 per period, ten times the exponent that makes a point chaotic whatever the 0-1
+#: test says), and a step bound of 1e-4 s (ω h = 0.66 for the fastest mode, 6554.5 rad/s) but at
+#: least 12 steps per mesh period: at 50, 60, 150, 300 and 880 rad/s a 1T orbit's δ extremes
+#: move by 4e-5, 7e-5, 1.8e-4, 4.5e-4 and 6.9e-4 of their range against a 4 times finer step
+#: (tests/test_sweep_integrity.py asserts < 1e-3, a tenth of the classification's tolerance),
+#: with 5 times fewer steps than the studies' 2e-5 s below 262 rad/s; a settled point keeps the
+#: studies' clock for the free rotation (cosim.settle), so that it hands on the angle ψ the
+#: studies' longer point would have
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
-    settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True, h_max=5e-5, mesh_steps=12,
-    study_clock=True,
+    settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True, h_max=1e-4, mesh_steps=12,
+    study_clock=True, lle_stop=0.5,
 )
 
 
@@ -74,7 +76,7 @@ def study_settings(st: Settings = MAP_SETTINGS) -> Settings:
     full record, the LLE from the end state, the studies' step (the reference of
     ``benchmarks/bench_map.py``; for :data:`MAP_SETTINGS`, the full reproduction's sweeps)."""
     return dataclasses.replace(st, settle_tol=0.0, extrapolate=False, lle_on_record=False,
-                               h_max=Settings.h_max, mesh_steps=0, study_clock=False)
+                               h_max=Settings.h_max, mesh_steps=0, study_clock=False, lle_stop=0.0)
 
 
 #: fixed colours of the non-periodic classes

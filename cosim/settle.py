@@ -4,7 +4,9 @@
 the previous block's end state sampled once per period T, and stops as soon as the Poincaré
 observables (:func:`cosim.analysis.gearbox.observables`: δ, bearing motions and shaft twists)
 repeat with a period n <= 8 within ``Settings.settle_tol`` × the attractor's size (each
-observable's range over the first block's last period, sampled as the classification's window).
+observable's range over the first block's last period, sampled at ``SIZE_SAMPLES`` per period:
+a lower bound of the range, so the test can only be stricter than with the classification's
+window).
 
 **Extrapolated transients** (``Settings.extrapolate``). The gearbox's lightly damped modes (the
 648 rad/s torsional mode, τ ≈ 0.95 s; the bearing modes, τ = 0.4 s) make a nearly settled
@@ -15,19 +17,22 @@ point (:func:`cosim.analysis.extrapolate.extrapolate`) starts the next block, th
 kept from the last iterate. The jump is tried only when every fitted multiplier lies inside the
 unit circle (a contraction: the iterates converge to a stable orbit), the fit explains the
 iterates (relative residual <= ``FIT_RESIDUAL``) and the fixed point lies within ``MAX_JUMP`` ×
-the attractor's size of the last iterate. It is kept only if the next block, run on the true
-flow from that state, has settled; otherwise (or if that run fails) the point goes back to the
+the attractor's size of the last iterate. It is kept only if the next ``SAMPLED`` periods, run
+on the true flow from that state, have settled (checked first after ``VERIFY`` of them for a
+jump of stride 1 or 2, whose settle test takes the last 8 points); otherwise (or if a run
+fails) the point goes back to the
 state before the jump and continues as without extrapolation (blocks doubling: 48, 96, ...
 periods up to the cap), so a jump can only end a transient early, never send the trajectory
 elsewhere. One jump per point.
 
 The cap is the studies' fixed transient (``t_transient`` from the equilibrium,
 ``t_transient_cont`` when continued). A settled nT point then records
-``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window ``max(2, n)`` periods:
-all of the orbit), enough for the period test (which needs 3 repetitions in the last half); a
-point that did not settle, or whose short record does not confirm the period, records the full
-``n_poincare`` (chaos and quasi-periodic motion keep the studies' count, the 0-1 test and the
-LLE their input).
+``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window n periods: all of the
+orbit), enough for the period test (which needs 3 repetitions in the last half); a short record
+that does not confirm the period was still transient, and the next one follows on (``RECORDS``
+short records at most); a point that did not settle, or whose short records do not confirm
+the period, records the full ``n_poincare`` (chaos and quasi-periodic motion keep the studies'
+count, the 0-1 test and the LLE their input).
 
 **The studies' clock** (``Settings.study_clock``). Continuation resets the free rotation's speed
 at every point but carries its angle ψ (:func:`cosim.studies.continue_state`), and within a
@@ -62,6 +67,15 @@ from .studies import (
 #: Poincaré samples of every transient block (the settle test: periods n <= 8; the fit of an
 #: extrapolation: up to 14 free coordinates); without extrapolation each next block doubles
 SAMPLED = 24
+#: samples per period T of the first block's last period, which give the attractor's size of the
+#: settle test (a lower bound: the test can only get stricter; the classification's size comes
+#: from the record's window at ``samples_per_T``)
+SIZE_SAMPLES = 32
+#: periods of the block that checks a jump of stride n <= 2 (the settle test of n <= 2 takes the
+#: last 8 points); a jump of stride 3 is checked over SAMPLED periods
+VERIFY = 8
+#: short records a settled point may take before the full count (each after the last)
+RECORDS = 2
 #: extrapolations per point, the strides tried (the n-period maps), the largest relative
 #: residual of an accepted fit and the largest jump (× the attractor's size, per observable)
 JUMPS = 1
@@ -144,45 +158,57 @@ def run_settled(
                                 n_poincare=SAMPLED, n_poincare_min=2)
     y, done, block, n, jumps = y0, 0, SAMPLED, None, 0
     jumped = None  # the true trajectory's state before a jump (to go back to if it does not settle)
+    verify = 0  # periods of the check of a jump still to run
+    hist = np.empty((0, 14))  # Poincaré observables of the trajectory since the last jump or undo
     size = np.zeros(14)
     while done < n_cap:
-        nb = max(2, min(block, n_cap - done))
+        nb = max(2, min(block if jumped is None else verify, n_cap - done))
         ns = min(SAMPLED, nb)
-        fine = st.samples_per_T if done == 0 else 8  # the attractor's size from the first block
+        fine = min(SIZE_SAMPLES, st.samples_per_T) if done == 0 else 8  # the size from the first block
         blk = dataclasses.replace(quiet, n_poincare=ns, samples_per_T=fine)
         try:
             r = runner.run_point(p, y, (nb - ns) * p.T, blk)  # the rest of the block in one step
         except Exception:
             if jumped is None:
                 raise
-            y, jumps, jumped = jumped, JUMPS, None  # the jump left the physical range: undo, no more
+            y, jumps, jumped, hist = jumped, JUMPS, None, hist[:0]  # the jump left the physical range: undo
             continue
         PO = observables(p, r.tP, r.P[:, :16])
+        hist = np.vstack([hist, PO])[-SAMPLED:] if nb == ns else PO  # contiguous periods only
         size = np.maximum(size, np.ptp(observables(p, r.t, r.Yw), axis=0))
         done += nb
         y = r.y_end
-        n = settled_period(PO, st.settle_tol, size)
+        n = settled_period(hist, st.settle_tol, size)
         if n is not None:
             break
-        if jumped is not None:  # the jump did not settle: back to the true trajectory, no more jumps
-            y, jumps, jumped = jumped, JUMPS, None
+        if jumped is not None:
+            verify = SAMPLED - len(hist)  # the rest of the check, on from here
+            if verify <= 0:  # the jump did not settle: back to the true trajectory, no more jumps
+                y, jumps, jumped, hist = jumped, JUMPS, None, hist[:0]
             continue
         j = jump(p, r.P[:, :16], size) if st.extrapolate and jumps < JUMPS and ns >= 8 else None
         if j is not None:
-            jumped, y, jumps = y, j[0], jumps + 1
+            jumped, y, jumps, hist = y, j[0], jumps + 1, hist[:0]
+            verify = VERIFY if j[1] <= 2 else SAMPLED  # a first check; SAMPLED periods in all
         else:
             block *= 2
     out_st = st
     if n is not None:
         k = min(st.n_poincare, max(st.n_poincare_min, 8 * n))
-        w = min(st.n_window, max(2, n), k)  # n periods of a settled nT orbit cover all of it
+        w = min(st.n_window, n, k)  # n periods of a settled nT orbit cover all of it
         out_st = dataclasses.replace(st, n_poincare=k, n_window=w, n_poincare_min=min(8, k))
         if st.study_clock:  # the transient periods it did not run
             y = advance_free_rotation(p, r.P[:, :16], y, n_cap - done)
     r = runner.run_point(p, y, 0.0, out_st)
     c = classify(r, out_st)
-    if n is not None and c["n"] < 0 and out_st.n_poincare < st.n_poincare:  # not confirmed: full count
-        out_st, done = st, done + len(r.P)  # the short record was more transient
+    for _ in range(RECORDS - 1):  # not confirmed: the short record was more transient, once more
+        if n is None or c["n"] >= 0 or out_st.n_poincare >= st.n_poincare:
+            break
+        done += len(r.P)
+        r = runner.run_point(p, r.y_end, 0.0, out_st)
+        c = classify(r, out_st)
+    if n is not None and c["n"] < 0 and out_st.n_poincare < st.n_poincare:  # still not: the full count
+        out_st, done = st, done + len(r.P)
         r = runner.run_point(p, r.y_end, 0.0, st)
         c = classify(r, st)
     if n is not None and st.study_clock:  # hand on the free rotation of a full record

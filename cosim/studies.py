@@ -83,12 +83,15 @@ class Settings:
     #                            map when the transient converges slowly (cosim.settle)
     reset_angle: bool = False  # a continued point starts with the free rotation's angle ψ at 0 (else
     #                            ψ is carried on: it grows within each point, see continue_state)
+    lle_stop: float = 0.0  # > 0: the LLE stops once 20 periods are counted and its running value per
+    #                        period exceeds this (chaotic whatever the 0-1 test says above 0.05, see
+    #                        cosim.analysis.motion); 0: every one of the lle_periods
     study_clock: bool = False  # with settle_tol > 0: a settled point's free rotation is advanced, before
     #                            its record and before it is handed on, to where the fixed transient and
     #                            full record would have left it (cosim.settle.advance_free_rotation)
 
     def __post_init__(self) -> None:
-        for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol"):
+        for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol", "lle_stop"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"settings.{name} = {v!r}: must be a finite number")
@@ -102,6 +105,8 @@ class Settings:
         for name in counts:
             if not 0 <= getattr(self, name) <= 100_000:
                 raise ValueError(f"settings.{name} = {getattr(self, name)!r}: must be in [0, 100000]")
+        if self.lle_stop < 0:
+            raise ValueError(f"settings.lle_stop = {self.lle_stop!r}: must be >= 0 (per period; 0: off)")
         if not 0 <= self.settle_tol <= 0.1:
             raise ValueError(f"settings.settle_tol = {self.settle_tol!r}: must be in [0, 0.1]")
         if not 2 <= self.n_poincare_min:
@@ -139,7 +144,7 @@ class Settings:
 
 
 #: Settings fields that earlier versions did not have; at their default they change nothing
-LATER_FIELDS = ("mesh_steps", "reset_angle", "study_clock")
+LATER_FIELDS = ("mesh_steps", "reset_angle", "study_clock", "lle_stop")
 
 
 @dataclass
@@ -458,7 +463,7 @@ def classify(r: PointResult, st: Settings) -> dict:
             n_lle = st.lle_periods if ref is None else min(st.lle_periods, len(ref) - n_align - 1)
             ly = largest_lyapunov(
                 m, r.y_end, n_lle, d0=1e-6, norm_scale=m.norm_scale, period=m.T, project=m.project,
-                n_align=n_align, reference=ref,
+                n_align=n_align, reference=ref, stop_above=st.lle_stop or None,
             )
             mo = classify_motion(
                 PO, size=size, tol=st.tol, observable=PO[:, 0], lle=ly.lle, lle_per_period=ly.lle_per_period

@@ -82,6 +82,18 @@ def test_logistic_r4_chaotic_with_ln2():
     assert m.k01 > 0.9
 
 
+def test_the_lyapunov_estimate_stops_early_only_when_clearly_positive():
+    """``stop_above``: a chaotic map (ln 2 per iteration) stops after n_min counted periods with the
+    same estimate; periodic windows (negative exponents) run every period."""
+    chaotic = largest_lyapunov(logistic(4.0), [0.3], 3000, n_transient=100, stop_above=0.3, n_min=50)
+    assert chaotic.n_periods == 50 == len(chaotic.running)
+    assert chaotic.lle_per_period > 0.3 and chaotic.lle == pytest.approx(math.log(2), abs=0.25)
+    for r in (2.8, 3.2, 3.5):
+        full = largest_lyapunov(logistic(r), [0.3], 400, n_transient=1000)
+        cut = largest_lyapunov(logistic(r), [0.3], 400, n_transient=1000, stop_above=0.3, n_min=50)
+        assert cut.n_periods == 400 and cut.lle == full.lle < 0
+
+
 def test_henon_chaotic():
     ly = largest_lyapunov(henon, [0.1, 0.1], 4000, n_transient=500)
     assert ly.lle == pytest.approx(0.419, abs=0.02)  # known value ≈ 0.42 per iteration

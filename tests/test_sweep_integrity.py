@@ -276,7 +276,7 @@ def test_a_settled_point_stops_early_and_keeps_its_class(fmu_path):
         pt, c, used = run_settled(r, q, y, 1.0, SETTLE)  # already on its orbit
         assert (c["settled"], c["n_periods"], len(pt.P)) == (1, 16, 16)
         assert c["n_transient"] == SAMPLED  # the first block
-        assert c["motion"] == "1T" and used.n_poincare == 16 and used.n_window == 2
+        assert c["motion"] == "1T" and used.n_poincare == 16 and used.n_window == 1  # all of a 1T orbit
         fixed = dataclasses.replace(SETTLE, settle_tol=0.0)
         ref = r.run_point(p, continue_state(y, p), 1.0, fixed)
         pt, c, used = run_settled(r, p, continue_state(y, p), 1.0, SETTLE)
@@ -342,11 +342,12 @@ def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
     assert (a.motion.values == b.motion.values).all() and (a.impact.values == b.impact.values).all()
 
 
-def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_nothing(fmu_path):
+def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_nothing(fmu_path, monkeypatch):
     """With ``extrapolate``, a point continued 4 rad/s from a settled orbit jumps to the fitted
     fixed point and settles in fewer transient periods, with the class of the long transient; at
     a chaotic point the jump (if tried) does not settle, is undone, and the Poincaré record is
     the one without extrapolation."""
+    from cosim import settle
     from cosim.settle import run_settled
     from cosim.studies import FMURunner, classify, continue_state
     from gearbox_fmu.parameters import Parameters
@@ -365,6 +366,13 @@ def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_noth
         assert c_fast["n_transient"] < c_slow["n_transient"]
         assert c_fast["motion"] == c_slow["motion"] == ref["motion"] == "1T"
         assert c_fast["impact"] == ref["impact"]
+        # the jump (stride 1) is checked over VERIFY periods first, which settle here; checked
+        # over SAMPLED periods at once, the same class 16 periods later
+        assert c_fast["n_transient"] == settle.SAMPLED + settle.VERIFY
+        monkeypatch.setattr(settle, "VERIFY", settle.SAMPLED)
+        _, c_once, _ = run_settled(r, p, y, 1.0, fast)
+        assert c_once["n_transient"] == 2 * settle.SAMPLED and c_once["jumps"] == 1
+        assert (c_once["motion"], c_once["impact"]) == (c_fast["motion"], c_fast["impact"])
         ch = Parameters(omega1=108.6)
         pf, cf, _ = run_settled(r, ch, None, 1.0, fast)
         ps, cs, _ = run_settled(r, ch, None, 1.0, slow)
@@ -374,9 +382,9 @@ def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_noth
         r.close()
 
 
-@pytest.mark.parametrize("omega1", [60.0, 150.0, 880.0])
+@pytest.mark.parametrize("omega1", [50.0, 150.0, 300.0, 880.0])
 def test_the_maps_step_bound_keeps_a_periodic_orbit(omega1):
-    """The maps' step bound (h_max 5e-5 s, at least 12 steps per mesh period) moves the δ
+    """The maps' step bound (h_max 1e-4 s, at least 12 steps per mesh period) moves the δ
     extremes of a 1T orbit by less than 1e-3 of its δ range (the classification's tolerance is
     1e-2) against a 4 times finer step; the FMU gets that bound as its h_max."""
     from cosim.maps import MAP_SETTINGS
@@ -386,7 +394,7 @@ def test_the_maps_step_bound_keeps_a_periodic_orbit(omega1):
 
     p = Parameters(omega1=omega1)
     h = MAP_SETTINGS.step_bound(p)
-    assert h == min(5e-5, p.Tm / 12) and fmu_params(p, None, MAP_SETTINGS)["h_max"] == h
+    assert h == min(1e-4, p.Tm / 12) and fmu_params(p, None, MAP_SETTINGS)["h_max"] == h
     n = math.ceil(1.0 / p.T) + 20
     coarse, fine = (solve(p, n * p.T, t_transient=(n - 20) * p.T, h_max=s) for s in (h, h / 4))
     span = fine.delta_max - fine.delta_min

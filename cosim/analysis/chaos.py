@@ -39,7 +39,8 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
                      d0: float = 1e-8, norm_scale: np.ndarray | float | None = None, period: float = 1.0,
                      n_transient: int = 0, project: Callable[[np.ndarray], np.ndarray] | None = None,
                      n_align: int = 0, seed: int = 0, progress: bool = False,
-                     reference: np.ndarray | None = None) -> Lyapunov:
+                     reference: np.ndarray | None = None, stop_above: float | None = None,
+                     n_min: int = 20) -> Lyapunov:
     """Benettin's estimate of the largest Lyapunov exponent of the map ``y ↦ step_period(y)``.
 
     A reference and a neighbour at scaled distance ``d0`` are advanced one period each; the
@@ -56,6 +57,11 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
     apart (rows y0, y1, ..., at least ``n_align + n_periods + 1``; ``y0`` is then its first row):
     only the neighbour is integrated, each period from the reference state plus the pulled-back
     separation (the same estimate at half the cost when the trajectory is recorded anyway).
+
+    ``stop_above`` (optional, per period): stop once at least ``n_min`` periods are counted and
+    the running exponent per period exceeds it (a decision that the rest of the periods would not
+    reverse: a classification that only asks whether the exponent is positive); ``n_periods`` of
+    the result is then the number counted.
     """
     if n_periods < 1:
         raise ValueError("n_periods must be ≥ 1")
@@ -96,6 +102,9 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
         if i >= 0:
             total += math.log(d / d0)
             running[i] = total / ((i + 1) * period)
+            if stop_above is not None and i + 1 >= n_min and total / (i + 1) > stop_above:
+                n_periods, running = i + 1, running[: i + 1]
+                break
     lpp = total / n_periods
     return Lyapunov(lpp / period, lpp, period, n_periods, d0, running)
 
