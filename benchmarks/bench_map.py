@@ -42,7 +42,9 @@ def simulated_work(ds) -> dict[str, float]:
     """Simulated seconds per point of a map store: transient, Poincaré record, LLE neighbour (the
     LLE along the record integrates the neighbour over the record), and the floor the
     classification needs whatever the transient (the record and LLE of the non-periodic points,
-    max(16, 8 n) periods of an nT point)."""
+    max(16, 8 n) periods of an nT point). A store does not keep how many periods the LLE
+    counted: with ``Settings.lle_stop`` it may stop after 20 (40 integrated), so the LLE, the
+    total and the floor are then upper bounds."""
     import numpy as np
 
     dims = ds["motion"].dims
@@ -110,8 +112,9 @@ def main() -> None:
           f"{np.nanmedian(np.where(ds.n_transient.values >= 0, ds.n_transient.values, np.nan)):.0f}; "
           f"settled {np.mean(ds.settled.values > 0):.0%} of the points)")
     work = simulated_work(ds)
+    lle_note = " at most: the LLE stops early once clearly positive" if spec.settings.lle_stop > 0 else ""
     print(f"simulated time per point: {work['total']:.2f} s (transient {work['transient']:.2f} s, Poincaré "
-          f"record {work['record']:.2f} s, LLE neighbour {work['lle']:.2f} s); "
+          f"record {work['record']:.2f} s, LLE neighbour {work['lle']:.2f} s{lle_note}); "
           f"{1e3 * per_map / work['total']:.1f} ms of worker time per simulated second")
     t_floor = work["floor"] * per_map / work["total"] * 2 * FULL_SHAPE[0] * FULL_SHAPE[1] / n_w
     print(f"floor of the classification itself (no transient; 100 periods + LLE where not periodic, "

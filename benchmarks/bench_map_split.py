@@ -11,6 +11,9 @@ Three measurements, all in this process, on this machine, in the same run:
    window at T/8 and at T/320: the cost of one communication step (fmpy → pythonfmu → the
    stepper → outputs read back and recorded), and of the smallest run (reset, parameters,
    start state, initialisation, 2 periods).
+2b. **The kernel's floor**: a bare RK4 loop over the same right-hand side (no crossing test,
+   no tables, no memo, the time terms from libm at every stage) against the integrator, at
+   60 rad/s (no crossings) and the maps' step, best of 7: how much of a step is bookkeeping.
 3. **One row**: the up branch of the (ω, e_r) map's Table-1 row (200 points, the map's
    settings) run in this process, with the time of the FMU runs, the classification, its LLE and
    the extrapolation fits summed; the kernel's share estimated from (1) and each point's
@@ -50,6 +53,51 @@ def kernel_rates(step_bound) -> list[tuple[float, float, float, float]]:
             best, nc = min(best, time.perf_counter() - t0), s.n_crossings
         out.append((w, 1.0 / grid_step(p.Tm, hb), float(nc), best))
     return out
+
+
+def kernel_floor() -> tuple[float, float]:
+    """(s per step of a bare RK4 loop over the integrator's right-hand side, s per step of the
+    integrator) at 60 rad/s and the maps' step bound, best of 7 each, interleaved."""
+    from numba import njit
+
+    from cosim.maps import MAP_SETTINGS
+    from gearbox_fmu import integrate as K
+    from gearbox_fmu import solve
+    from gearbox_fmu.model import harmonic_torques, initial_state, pack
+    from gearbox_fmu.parameters import Parameters
+
+    @njit
+    def bare(y, h, n, p, tq, w):
+        sa, ca = K._prepare(p, tq, w)
+        for i in range(16):
+            w[K._Y0, i] = y[i]
+        for k in range(n):
+            t = k * h
+            Td, Tg, e, de = K._forcing(t, p, tq)
+            S1, C1, S2, C2 = K._trig(t, w, K._Y0, p)
+            K._rhs_sc(w, K._Y0, p, sa, ca, Td, Tg, e, de, w, K._K1, S1, C1, S2, C2)
+            K._rk4(t, K._Y0, h, t + h, K._K1, p, tq, sa, ca, K._OUT, w, S1, C1, S2, C2,
+                   K._forcing(t + 0.5 * h, p, tq), K._forcing(t + h, p, tq))
+            for i in range(16):
+                w[K._Y0, i] = w[K._OUT, i]
+        return w[K._Y0, 0]
+
+    par = Parameters(omega1=60.0)
+    hb = MAP_SETTINGS.step_bound(par)
+    h = K.grid_step(par.Tm, hb)
+    n = int(round(1.0 / h))
+    p, tq, y = pack(par), harmonic_torques(par), np.array(initial_state(par))
+    bare(y, h, 10, p, tq, K.work())
+    solve(par, 0.1, t_eval=np.array([0.1]), h_max=hb)
+    b_bare = b_int = math.inf
+    for _ in range(7):
+        t0 = time.perf_counter()
+        bare(y, h, n, p, tq, K.work())
+        t1 = time.perf_counter()
+        solve(par, n * h, t_eval=np.array([n * h]), h_max=hb)
+        t2 = time.perf_counter()
+        b_bare, b_int = min(b_bare, t1 - t0), min(b_int, t2 - t1)
+    return b_bare / n, b_int / n
 
 
 def fmi_costs() -> tuple[float, float]:
@@ -142,6 +190,9 @@ def main() -> None:
             f"{w:.0f} rad/s {t * 1e3:.1f} ms/s ({s / 1e3:.1f}k steps, {c / 1e3:.2f}k crossings)"
             for w, s, c, t in rows))
         print(f"  fit: {coef[0] * 1e6:.3f} µs per grid step + {coef[1] * 1e6:.2f} µs per located crossing")
+    b_bare, b_int = kernel_floor()
+    print(f"kernel floor at 60 rad/s: a bare RK4 loop over the same right-hand side "
+          f"{b_bare * 1e6:.3f} µs per step, the integrator {b_int * 1e6:.3f} µs ({b_int / b_bare:.2f}x)")
     per_step, per_run = fmi_costs()
     print(f"FMI: {per_step * 1e6:.1f} µs per communication step (the window's T/160 sample costs "
           f"~1 µs of integration); {per_run * 1e3:.2f} ms for the smallest run (reset, parameters, "
@@ -165,7 +216,8 @@ def main() -> None:
     print(f"  estimated from the kernel's rates x simulated time: the kernel in the FMU runs "
           f"{k_runs / n * 1e3:.1f} ms per point ({k_runs / total:.0%}), FMI and harness "
           f"{rest / n * 1e3:.1f} ms "
-          f"({rest / total:.0%}); the LLE neighbour's kernel {k_lle / n * 1e3:.1f} ms ({k_lle / total:.0%})")
+          f"({rest / total:.0%}); the LLE neighbour's kernel at most {k_lle / n * 1e3:.1f} ms "
+          f"({k_lle / total:.0%}; every LLE period counted, though Settings.lle_stop may end it early)")
 
 
 if __name__ == "__main__":
