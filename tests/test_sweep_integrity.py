@@ -420,7 +420,7 @@ def test_later_settings_fields_at_their_default_leave_the_hash_alone():
 
     base = SweepSpec({"omega1": (300.0, 310.0)}, settings=Settings())
     assert not set(LATER_FIELDS) & set(base.definition()["settings"])
-    for change in ({"mesh_steps": 12}, {"reset_angle": True}):
+    for change in ({"mesh_steps": 12}, {"reset_angle": True}, {"study_clock": True}, {"lle_stop": 0.5}):
         other = SweepSpec({"omega1": (300.0, 310.0)}, settings=dataclasses.replace(Settings(), **change))
         assert set(change) <= set(other.definition()["settings"]) and other.digest() != base.digest()
     p = Parameters(omega1=310.0)
@@ -428,6 +428,9 @@ def test_later_settings_fields_at_their_default_leave_the_hash_alone():
     y[[0, 3, 6, 7]] = 0.3  # a turned free rotation
     assert abs(rigid_coordinate(p, continue_state(y, p, reset_angle=True), rates=False)) < 1e-15
     assert rigid_coordinate(p, continue_state(y, p), rates=False) == pytest.approx(0.3)
+    for bad in (-0.1, math.nan):
+        with pytest.raises(ValueError, match="lle_stop"):
+            Settings(lle_stop=bad)
 
 
 def test_the_cli_sets_the_step_rule_and_the_angle_reset():
