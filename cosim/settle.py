@@ -199,15 +199,16 @@ def run_settled(
         out_st = dataclasses.replace(st, n_poincare=k, n_window=w, n_poincare_min=min(8, k))
         if st.study_clock:  # the transient periods it did not run
             y = advance_free_rotation(p, r.P[:, :16], y, n_cap - done)
+    short = n is not None and out_st.n_poincare < st.n_poincare  # a settled point's short record
     r = runner.run_point(p, y, 0.0, out_st)
     c = classify(r, out_st)
-    for _ in range(RECORDS - 1):  # not confirmed: the short record was more transient, once more
-        if n is None or c["n"] >= 0 or out_st.n_poincare >= st.n_poincare:
+    for _ in range(RECORDS - 1):
+        if not (short and c["n"] < 0):
             break
-        done += len(r.P)
+        done += len(r.P)  # not confirmed: the short record was more transient, once more
         r = runner.run_point(p, r.y_end, 0.0, out_st)
         c = classify(r, out_st)
-    if n is not None and c["n"] < 0 and out_st.n_poincare < st.n_poincare:  # still not: the full count
+    if short and c["n"] < 0:  # still not: the full count
         out_st, done = st, done + len(r.P)
         r = runner.run_point(p, r.y_end, 0.0, st)
         c = classify(r, st)
