@@ -326,6 +326,24 @@ def test_a_map_has_both_branches_and_marks_where_they_differ(small_map, tmp_path
     assert png.stat().st_size > 10_000
 
 
+def test_a_maps_costs_split_its_worker_time_by_kind_of_point(small_map):
+    """benchmarks/bench_map_costs.py on a real map store: the kinds cover every point and the
+    whole worker time; settled points are those the store marks settled."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from bench_map_costs import CAPS, costs
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    _, rep = small_map
+    ds = rep.result().ds
+    kinds, late = costs(ds)
+    assert sum(n for n, _, _ in kinds.values()) == ds["status"].size == 12
+    assert sum(share for _, share, _ in kinds.values()) == pytest.approx(1.0)
+    assert kinds["settled"][0] == int(np.sum(ds["settled"].values > 0))
+    assert list(late) == list(CAPS) and all(0 <= v <= 1 for v in late.values())
+    assert list(late.values()) == sorted(late.values(), reverse=True)
+
+
 def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec, rep = small_map
