@@ -38,21 +38,25 @@ from pathlib import Path
 import numpy as np
 
 
+def lle_periods(lle: np.ndarray, n_rec: np.ndarray) -> np.ndarray:
+    """Periods the LLE's neighbour integrates at each point (``lle`` finite: it was computed)
+    along a record of ``n_rec`` periods: all but the last; an upper bound with
+    ``Settings.lle_stop``, which may end it after 40 (the store does not keep the count)."""
+    return np.isfinite(lle) * np.maximum(np.asarray(n_rec) - 1, 0)
+
+
 def simulated_work(ds) -> dict[str, float]:
     """Simulated seconds per point of a map store: transient, Poincaré record, LLE neighbour (the
     LLE along the record integrates the neighbour over the record), and the floor the
     classification needs whatever the transient (the record and LLE of the non-periodic points,
-    max(16, 8 n) periods of an nT point). A store does not keep how many periods the LLE
-    counted: with ``Settings.lle_stop`` it may stop after 20 (40 integrated), so the LLE, the
-    total and the floor are then upper bounds."""
-    import numpy as np
-
+    max(16, 8 n) periods of an nT point); with ``Settings.lle_stop`` the LLE, the total and the
+    floor are upper bounds (:func:`lle_periods`)."""
     dims = ds["motion"].dims
     T = (2 * np.pi / ds["omega1"]).broadcast_like(ds["motion"]).transpose(*dims).values
     ok = ds["status"].values == "ok"
     n_tr = np.where(ds["n_transient"].values >= 0, ds["n_transient"].values, 0)
     n_rec = np.where(ds["n_periods"].values >= 0, ds["n_periods"].values, 0)
-    lle = np.isfinite(ds["lle"].values) * np.maximum(n_rec - 1, 0)
+    lle = lle_periods(ds["lle"].values, n_rec)
     periodic = ds["n"].values > 0
     floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + 99 * np.isfinite(ds["lle"].values))
     out = {k: float(np.mean((v * T)[ok])) for k, v in

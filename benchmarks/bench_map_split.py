@@ -174,6 +174,8 @@ def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
 
 
 def main() -> None:
+    from bench_map import lle_periods
+
     from cosim.maps import MAP_SETTINGS, study_settings
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -202,7 +204,7 @@ def main() -> None:
     T = 2 * np.pi / w
     n_tr = np.array([max(r.get("n_transient", 0), 0) for r in recs])
     n_rec = np.array([max(r.get("n_periods", 0), 0) for r in recs])
-    lle = np.array([math.isfinite(r.get("lle", math.nan)) for r in recs]) * np.maximum(n_rec - 1, 0)
+    lle = lle_periods(np.array([r.get("lle", math.nan) for r in recs], float), n_rec)
     sim = (n_tr + n_rec + lle) * T
     ws, ts = np.array([r[0] for r in fits["maps' step"]]), np.array([r[3] for r in fits["maps' step"]])
     rate = np.interp(w, ws, ts)  # s per simulated s at each point's speed
