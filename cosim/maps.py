@@ -7,9 +7,11 @@ point from its neighbour's end state as the studies do, one chunk (one task) per
 branch, so a map has 2 × 200 × 100 = 40 000 points. The classification settings are the
 studies' (:data:`MAP_SETTINGS`; :func:`study_settings` gives the studies' own), with a transient
 that ends when the Poincaré sequence has settled (:mod:`cosim.settle`; capped at the studies'
-fixed transient), a short record for a settled periodic point, the studies' clock for the free
-rotation (a settled point's angle ψ advanced by the periods it skipped), and a step bound of
-1e-4 s with at least 12 steps per mesh period instead of the studies' 2e-5 s::
+fixed transient, and ended early for motion that is chaotic beyond doubt: a first block whose
+neighbour separates faster than e per period, :func:`cosim.settle.chaotic`), a short record for
+a settled periodic point, the studies' clock for the free rotation (a settled point's angle ψ
+advanced by the periods it skipped), and a step bound of 1e-4 s with at least 12 steps per mesh
+period instead of the studies' 2e-5 s::
 
     gearbox-cosim sweep --preset omega-er --store results/maps/omega-er     # STORE/maps.png
     gearbox-cosim sweep --preset omega-Tdr --store results/maps/omega-Tdr
@@ -57,7 +59,7 @@ QUICK_SHAPE = (24, 12)
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
     settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True, h_max=1e-4, mesh_steps=12,
-    study_clock=True, lle_stop=0.5,
+    study_clock=True, lle_stop=0.5, chaos_stop=1.0,
 )
 
 
@@ -76,7 +78,8 @@ def study_settings(st: Settings = MAP_SETTINGS) -> Settings:
     full record, the LLE from the end state, the studies' step (the reference of
     ``benchmarks/bench_map.py``; for :data:`MAP_SETTINGS`, the full reproduction's sweeps)."""
     return dataclasses.replace(st, settle_tol=0.0, extrapolate=False, lle_on_record=False,
-                               h_max=Settings.h_max, mesh_steps=0, study_clock=False, lle_stop=0.0)
+                               h_max=Settings.h_max, mesh_steps=0, study_clock=False, lle_stop=0.0,
+                               chaos_stop=0.0)
 
 
 #: fixed colours of the non-periodic classes

@@ -26,7 +26,13 @@ periods up to the cap), so a jump can only end a transient early, never send the
 elsewhere. One jump per point.
 
 The cap is the studies' fixed transient (``t_transient`` from the equilibrium,
-``t_transient_cont`` when continued). A settled nT point then records
+``t_transient_cont`` when continued). **Chaos** (``Settings.chaos_stop`` > 0) ends a transient
+before the cap: the first block that has neither settled nor jumped is checked once
+(:func:`chaotic`: a neighbour along its last 23 Poincaré states, the LLE of the last 20), and
+motion whose neighbour separates faster than ``chaos_stop`` per period goes to the full record
+at once. A settling transient contracts and quasi-periodic motion has an exponent near 0, so
+neither is cut; chaos that would still settle before the cap (transient chaos) is recorded as
+it is at the check. A settled nT point then records
 ``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window n periods: all of the
 orbit), enough for the period test (which needs 3 repetitions in the last half); a short record
 that does not confirm the period was still transient, and the next one follows on (``RECORDS``
@@ -82,6 +88,10 @@ JUMPS = 1
 STRIDES = (1, 2, 3)
 FIT_RESIDUAL = 0.05
 MAX_JUMP = 0.2
+#: the chaos check of a block (``Settings.chaos_stop``): periods that only align the neighbour's
+#: separation, then periods counted (the block's last ones)
+CHAOS_ALIGN = 3
+CHAOS_PERIODS = 20
 
 
 def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
@@ -129,6 +139,27 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
     return None
 
 
+def chaotic(p: Parameters, P: np.ndarray, st: Settings) -> bool:
+    """Whether the Poincaré states ``P`` (rows one period apart, a transient block) are chaotic
+    beyond doubt: a neighbour integrated along the last ``CHAOS_ALIGN + CHAOS_PERIODS`` of them
+    (:func:`cosim.analysis.largest_lyapunov` on the library's period map, as the classification's
+    LLE) separates faster than ``st.chaos_stop`` per period over the last ``CHAOS_PERIODS``.
+
+    A settling transient contracts (a negative exponent), quasi-periodic motion has none; the
+    gearbox's chaotic points separate at 2 per period (median; ``benchmarks/bench_map_costs.py``).
+    """
+    from .analysis import largest_lyapunov
+    from .analysis.gearbox import gearbox_period_map
+
+    L = CHAOS_ALIGN + CHAOS_PERIODS + 1
+    if st.chaos_stop <= 0 or len(P) < L:
+        return False
+    m = gearbox_period_map(p, st.step_bound(p))
+    ly = largest_lyapunov(m, P[-L], CHAOS_PERIODS, d0=1e-6, norm_scale=m.norm_scale, period=m.T,
+                          project=m.project, n_align=CHAOS_ALIGN, reference=P[-L:])
+    return ly.lle_per_period > st.chaos_stop
+
+
 def advance_free_rotation(p: Parameters, P: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
     """``y`` with its free rotation moved on by ``n`` periods T: ψ at the Poincaré instants of the
     states ``P`` (rows one period apart, the last one ``y``'s instant) fitted by a quadratic in
@@ -161,6 +192,7 @@ def run_settled(
     verify = 0  # periods of the check of a jump still to run
     hist = np.empty((0, 14))  # Poincaré observables of the trajectory since the last jump or undo
     size = np.zeros(14)
+    checked = False  # the chaos check made (once per point)
     while done < n_cap:
         nb = max(2, min(block if jumped is None else verify, n_cap - done))
         ns = min(SAMPLED, nb)
@@ -191,6 +223,10 @@ def run_settled(
             jumped, y, jumps, hist = y, j[0], jumps + 1, hist[:0]
             verify = VERIFY if j[1] <= 2 else SAMPLED  # a first check; SAMPLED periods in all
         else:
+            if not checked and done < n_cap and len(r.P) > CHAOS_ALIGN + CHAOS_PERIODS:
+                checked = True  # once, on the first block that has not settled
+                if chaotic(p, r.P[:, :16], st):
+                    break  # chaos beyond doubt: the full record from here
             block *= 2
     out_st = st
     if n is not None:

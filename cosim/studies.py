@@ -89,9 +89,14 @@ class Settings:
     study_clock: bool = False  # with settle_tol > 0: a settled point's free rotation is advanced, before
     #                            its record and before it is handed on, to where the fixed transient and
     #                            full record would have left it (cosim.settle.advance_free_rotation)
+    chaos_stop: float = 0.0  # > 0, with settle_tol > 0: the transient also ends when the first block
+    #                          that has not settled shows a largest Lyapunov exponent above this per
+    #                          period (cosim.settle.chaotic: motion that no longer transient will
+    #                          settle); 0: such points run to the cap
 
     def __post_init__(self) -> None:
-        for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol", "lle_stop"):
+        for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol", "lle_stop",
+                     "chaos_stop"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"settings.{name} = {v!r}: must be a finite number")
@@ -105,8 +110,9 @@ class Settings:
         for name in counts:
             if not 0 <= getattr(self, name) <= 100_000:
                 raise ValueError(f"settings.{name} = {getattr(self, name)!r}: must be in [0, 100000]")
-        if self.lle_stop < 0:
-            raise ValueError(f"settings.lle_stop = {self.lle_stop!r}: must be >= 0 (per period; 0: off)")
+        for name in ("lle_stop", "chaos_stop"):
+            if (v := getattr(self, name)) < 0:
+                raise ValueError(f"settings.{name} = {v!r}: must be >= 0 (per period; 0: off)")
         if not 0 <= self.settle_tol <= 0.1:
             raise ValueError(f"settings.settle_tol = {self.settle_tol!r}: must be in [0, 0.1]")
         if not 2 <= self.n_poincare_min:
@@ -144,7 +150,7 @@ class Settings:
 
 
 #: Settings fields that earlier versions did not have; at their default they change nothing
-LATER_FIELDS = ("mesh_steps", "reset_angle", "study_clock", "lle_stop")
+LATER_FIELDS = ("mesh_steps", "reset_angle", "study_clock", "lle_stop", "chaos_stop")
 
 
 @dataclass

@@ -360,6 +360,40 @@ def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
     assert (a.motion.values == b.motion.values).all() and (a.impact.values == b.impact.values).all()
 
 
+def test_a_chaotic_transient_ends_at_the_chaos_check(fmu_path):
+    """With ``chaos_stop``, a chaotic point (220 rad/s at Table 1, the studies' chaotic band) ends
+    its transient after the first block and records the full count with the class of the capped
+    transient; the check says no on a periodic orbit and on a contracting transient, and a
+    settled point never runs it."""
+    from cosim.settle import SAMPLED, chaotic, run_settled
+    from cosim.studies import FMURunner, continue_state
+    from gearbox_fmu.parameters import Parameters
+
+    lle = dataclasses.replace(SETTLE, lle_periods=100, lle_on_record=True)
+    stop = dataclasses.replace(lle, chaos_stop=1.0)
+    r = FMURunner(fmu_path)
+    try:
+        ch = Parameters(omega1=220.0)
+        n_cap = math.ceil(1.0 / ch.T - 1e-9)
+        assert n_cap > SAMPLED  # room for the check
+        pc, cc, _ = run_settled(r, ch, None, 1.0, stop)
+        _, cf, _ = run_settled(r, ch, None, 1.0, lle)
+        assert (cc["n_transient"], cc["n_periods"], len(pc.P), cc["settled"]) == (SAMPLED, 100, 100, -1)
+        assert cf["n_transient"] == n_cap
+        assert cc["motion"] == cf["motion"] == "chaotic" and cc["lle"] * ch.T > 1.0
+        q, p = Parameters(omega1=300.0), Parameters(omega1=304.0)
+        orbit = r.run_point(q, None, 3.0, Settings(n_poincare=30, n_window=1, samples_per_T=8))
+        assert not chaotic(q, orbit.P[:, :16], stop)
+        moved = r.run_point(p, continue_state(orbit.y_end, p), 0.0, Settings(n_poincare=30, n_window=1,
+                                                                             samples_per_T=8))
+        assert not chaotic(p, moved.P[:, :16], stop)  # still transient, contracting
+        assert not chaotic(q, orbit.P[:, :16], lle)  # chaos_stop 0: off
+        _, c1, _ = run_settled(r, q, orbit.y_end, 1.0, stop)
+        assert (c1["motion"], c1["n_transient"]) == ("1T", SAMPLED)
+    finally:
+        r.close()
+
+
 def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_nothing(fmu_path, monkeypatch):
     """With ``extrapolate``, a point continued 4 rad/s from a settled orbit jumps to the fitted
     fixed point and settles in fewer transient periods, with the class of the long transient; at
@@ -438,7 +472,8 @@ def test_later_settings_fields_at_their_default_leave_the_hash_alone():
 
     base = SweepSpec({"omega1": (300.0, 310.0)}, settings=Settings())
     assert not set(LATER_FIELDS) & set(base.definition()["settings"])
-    for change in ({"mesh_steps": 12}, {"reset_angle": True}, {"study_clock": True}, {"lle_stop": 0.5}):
+    for change in ({"mesh_steps": 12}, {"reset_angle": True}, {"study_clock": True}, {"lle_stop": 0.5},
+                   {"chaos_stop": 1.0}):
         other = SweepSpec({"omega1": (300.0, 310.0)}, settings=dataclasses.replace(Settings(), **change))
         assert set(change) <= set(other.definition()["settings"]) and other.digest() != base.digest()
     p = Parameters(omega1=310.0)
@@ -447,8 +482,9 @@ def test_later_settings_fields_at_their_default_leave_the_hash_alone():
     assert abs(rigid_coordinate(p, continue_state(y, p, reset_angle=True), rates=False)) < 1e-15
     assert rigid_coordinate(p, continue_state(y, p), rates=False) == pytest.approx(0.3)
     for bad in (-0.1, math.nan):
-        with pytest.raises(ValueError, match="lle_stop"):
-            Settings(lle_stop=bad)
+        for name in ("lle_stop", "chaos_stop"):
+            with pytest.raises(ValueError, match=name):
+                Settings(**{name: bad})
 
 
 def test_the_cli_sets_the_step_rule_and_the_angle_reset():
