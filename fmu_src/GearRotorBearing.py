@@ -75,6 +75,8 @@ def _unpollute_sys_path(resources):
     already imported, and a host's later imports or spawned workers must not pick up this
     temporary folder's copies."""
     try:
+        if resources not in sys.path:  # inserted once per instance; fmi2Reset does not insert it again
+            return
         target = os.path.realpath(resources)
         sys.path[:] = [p for p in sys.path if not (p and os.path.realpath(p) == target)]
     except Exception:

@@ -57,19 +57,25 @@ def check_value(name: str, value: Any, bound: str, limit: float, unit: str, what
 
     The message names the variable, its value and unit, and the bound.
     """
-    u = "" if unit == "1" else f" {unit}"
-    rule = bound_text(bound, limit, unit)
-    if bound == INT_POS:
+    if bound == INT_POS:  # (an integer: 20.0 breaks gcd in T)
         if isinstance(value, bool) or not hasattr(value, "__index__") or not 0 < value <= limit:
-            raise ValueError(f"{what} {name}={value!r} must be {rule}")  # 20.0 breaks gcd in T
+            raise ValueError(f"{what} {name}={value!r} must be {bound_text(bound, limit, unit)}")
         return
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{what} {name}={value!r} must be a real number ({rule})")
+        raise ValueError(f"{what} {name}={value!r} must be a real number ({bound_text(bound, limit, unit)})")
+    u = "" if unit == "1" else f" {unit}"
     if not math.isfinite(value):
-        raise ValueError(f"{what} {name}={value!r}{u} must be finite ({rule})")
-    ok = {POS: 0 < value <= limit, NONNEG: 0 <= value <= limit, ANGLE: 0 < value < math.pi / 2}
-    if not ok.get(bound, abs(value) <= limit):
-        raise ValueError(f"{what} {name}={value!r}{u} must be {rule}")
+        raise ValueError(f"{what} {name}={value!r}{u} must be finite ({bound_text(bound, limit, unit)})")
+    if bound == POS:
+        ok = 0 < value <= limit
+    elif bound == NONNEG:
+        ok = 0 <= value <= limit
+    elif bound == ANGLE:
+        ok = 0 < value < math.pi / 2
+    else:
+        ok = abs(value) <= limit
+    if not ok:
+        raise ValueError(f"{what} {name}={value!r}{u} must be {bound_text(bound, limit, unit)}")
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,7 @@ class Session:
         self.h = h
         self._omega_limit = omega_limit(h)
         self.stepper = Stepper(self._pk, h, float(t0), y0)
+        self._tq_ok: tuple | None = None  # the torque law last found within its bounds
         self.outputs = np.empty(len(OUTPUT_NAMES))
         output_vector(self.stepper.t, self.stepper.y, self._pk, self.outputs)
 
@@ -106,11 +107,13 @@ class Session:
             raise StepError(f"{self.failure}; no further steps (restore a saved state)")
         if not (dt > 0 and math.isfinite(dt)):
             raise StepError(f"communication step {dt!r} must be > 0 and finite")
-        w = self._omega_limit  # the bounds of INPUT_LIMITS inline (per step; NaN fails every test)
-        if not (len(tq) == 8 and abs(tq[0]) <= TORQUE_LIMIT and abs(tq[1]) <= TORQUE_LIMIT
-                and abs(tq[2]) <= w and abs(tq[3]) <= PHASE_LIMIT and abs(tq[4]) <= TORQUE_LIMIT
-                and abs(tq[5]) <= TORQUE_LIMIT and abs(tq[6]) <= w and abs(tq[7]) <= PHASE_LIMIT):
-            self._check_inputs(t, tq)
+        if tq != self._tq_ok:  # (a law checked once holds: the usual step repeats it)
+            w = self._omega_limit  # the bounds of INPUT_LIMITS inline (NaN fails every test)
+            if not (len(tq) == 8 and abs(tq[0]) <= TORQUE_LIMIT and abs(tq[1]) <= TORQUE_LIMIT
+                    and abs(tq[2]) <= w and abs(tq[3]) <= PHASE_LIMIT and abs(tq[4]) <= TORQUE_LIMIT
+                    and abs(tq[5]) <= TORQUE_LIMIT and abs(tq[6]) <= w and abs(tq[7]) <= PHASE_LIMIT):
+                self._check_inputs(t, tq)
+            self._tq_ok = tuple(tq)
         if not abs(t - self.stepper.t) <= 1e-9 * max(1.0, abs(t)):  # also refuses a NaN t
             raise StepError(f"step starts at t={t!r} s but the model is at t={self.stepper.t!r} s")
         status = self.stepper.advance(t + dt, tq, self.outputs)
