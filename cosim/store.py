@@ -39,7 +39,7 @@ import math
 import os
 import re
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -185,6 +185,9 @@ class Store:
     spec: dict  # the sweep definition (JSON-able), see cosim.sweep.SweepSpec.definition
     digest: str  # SHA-256 of the definition
     shape: tuple[int, ...]
+    #: the points this object wrote, as :meth:`read_point` would read them back (consolidation
+    #: takes them from here instead of reading their files again)
+    written: dict[int, dict] = field(default_factory=dict, repr=False, compare=False)
 
     # ------------------------------------------------------------------ open
     @classmethod
@@ -294,8 +297,9 @@ class Store:
         finally:
             os.close(fd)
 
-    def verify(self) -> list[tuple[str, str]]:
-        """Check every point file against its checksum; move the bad ones aside (``*.bad``).
+    def verify(self, skip: set[str] = frozenset()) -> list[tuple[str, str]]:
+        """Check every point file (but those named in ``skip``) against its checksum; move the
+        bad ones aside (``*.bad``).
 
         Returns (file name, what is wrong) of each bad file: missing checksum, checksum mismatch
         (truncated, zeroed, corrupted or altered), unreadable. Its point is then missing, so a
@@ -304,7 +308,7 @@ class Store:
         sums = self.checksums()
         bad = []
         for e in sorted(os.scandir(self.path / "points"), key=lambda e: e.name):
-            if not _POINT.match(e.name):
+            if not _POINT.match(e.name) or e.name in skip:
                 continue
             want = sums.get(e.name)
             if want is None:
@@ -349,7 +353,8 @@ class Store:
                     scalars[k] = v if fl.kind == "int" or math.isfinite(v) else None  # JSON: NaN -> null
             for k, v in rec["params"].items():
                 scalars["param." + k] = v
-            f.attrs["record"] = json.dumps(scalars)  # one attribute: ~50x faster to read than many
+            text = json.dumps(scalars)
+            f.attrs["record"] = text  # one attribute: ~50x faster to read than many
         data = buf.getvalue()
         dest = self.point_path(i)
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
@@ -357,6 +362,11 @@ class Store:
         with open(tmp, "wb") as f:
             f.write(data)
         os.replace(tmp, dest)
+        back = {k: (np.nan if v is None else v) for k, v in json.loads(text).items()}  # as read_point
+        for k, fl in fields(self.spec.get("spectra", ())).items():
+            if fl.kind == "array":
+                back[k] = None if rec.get(k) is None else np.array(rec[k], float)
+        self.written[i] = back
         return dest
 
     def sync(self) -> None:
@@ -392,7 +402,7 @@ class Store:
         """
         import warnings
 
-        for name, why in self.verify():
+        for name, why in self.verify(skip={self.point_path(i).name for i in self.written}):
             warnings.warn(f"{self.path / 'points' / name}: {why}; left out (recomputed by a resumed sweep)",
                           stacklevel=2)
         done = self.done()
@@ -423,7 +433,7 @@ class Store:
         schema = fields(spec.get("spectra", ()))
         sizes = {"k": int(spec["settings"]["n_poincare"]), "var": len(POINCARE_VARS),
                  "state": len(STATE_NAMES)}
-        recs = {i: self.read_point(i) for i in sorted(done)}
+        recs = {i: self.written[i] if i in self.written else self.read_point(i) for i in sorted(done)}
         spectra = [k for k, f in schema.items() if "order" in f.dims]
         sizes["order"] = max(
             [len(r[k]) for r in recs.values() for k in spectra if r.get(k) is not None], default=0

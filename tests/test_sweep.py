@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import cosim  # noqa: F401  (its one documented preload, before any pythonfmu FMU)
 from cosim.maps import class_map, plot_maps
@@ -243,6 +244,10 @@ def test_sigkill_then_resume_loses_and_recomputes_nothing(tmp_path, fmu_path):
     assert not [e for e in os.listdir(store / "points") if e.endswith(".tmp")]
     ds = rep.dataset()
     assert (ds["status"] == "ok").all()
+    # the points computed now come from memory, the others from their files: the same Dataset
+    # as one read wholly from the files
+    assert rep.store.written and len(rep.store.written) == n - len(before)
+    xr.testing.assert_identical(ds, Store.read(store).load(cache=False))
     # every file holds the point of its grid index
     st = Store.read(store)
     for i in (0, n // 2, n - 1):
