@@ -25,7 +25,6 @@ Three measurements, all in this process, on this machine, in the same run:
 from __future__ import annotations
 
 import argparse
-import collections
 import dataclasses
 import math
 import os
@@ -136,7 +135,7 @@ def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
     from cosim.studies import FMURunner
     from cosim.sweep_tasks import run_task
 
-    acc: dict[str, float] = collections.defaultdict(float)
+    acc: dict[str, float] = {}
     saved = []
 
     def timed(owner, name: str, key: str) -> None:
@@ -151,10 +150,12 @@ def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
                 acc[key] += time.perf_counter() - t0
 
         setattr(owner, name, g)
+        acc[key] = 0.0  # (printed in this order)
 
     timed(FMURunner, "run_point", "FMU runs (kernel + FMI)")
-    timed(settle, "classify", "classification (incl. LLE)")
-    timed(analysis, "largest_lyapunov", "  of which the LLE")
+    timed(settle, "classify", "classification (incl. its LLE)")
+    timed(settle, "chaotic", "chaos checks (an LLE each)")
+    timed(analysis, "largest_lyapunov", "  the LLE in those two")
     timed(settle, "jump", "extrapolation fits")
     try:
         full = PRESETS["omega-er"]()
@@ -164,7 +165,7 @@ def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
         run_task(tasks[0], lambda r: None)  # warm: imports, the FMU instance, compiled kernels
         recs.clear()
         t0 = time.perf_counter()
-        acc.clear()
+        acc.update(dict.fromkeys(acc, 0.0))
         for t in tasks:
             run_task(t, recs.append)
         return dict(acc), len(recs), time.perf_counter() - t0, recs

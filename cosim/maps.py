@@ -264,10 +264,12 @@ def plot_maps(ds, path: str | Path, x: str | None = None, y: str | None = None) 
         class_map(ds, "impact", axs[i, 1], x, y, branch=b)
     n = ds["status"].size
     if ds.attrs.get("continuation"):
-        how = (f"{n} points: rows continued along {ds.attrs['continuation']} up and down; "
+        how = (f"{n} points: rows continued along {ds.attrs['continuation']} up and down;\n"
                f"transients of at most {ds.attrs.get('settings.t_transient_cont')} s")
         if float(ds.attrs.get("settings.settle_tol", 0) or 0) > 0:
             how += f", ended once settled within {ds.attrs['settings.settle_tol']:g} x the attractor size"
+            if float(ds.attrs.get("settings.chaos_stop", 0) or 0) > 0:
+                how += f" or once chaotic (LLE > {ds.attrs['settings.chaos_stop']:g} per period)"
     else:
         how = f"{n} independent points from equilibrium; transient {ds.attrs.get('settings.t_transient')} s"
     fig.suptitle(f"{how}; up to {ds.attrs.get('settings.n_poincare')} Poincaré periods", fontsize=9)
