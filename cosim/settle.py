@@ -92,6 +92,7 @@ MAX_JUMP = 0.2
 #: separation, then periods counted (the block's last ones)
 CHAOS_ALIGN = 3
 CHAOS_PERIODS = 20
+CHAOS_STATES = CHAOS_ALIGN + CHAOS_PERIODS + 1  # the block's Poincaré states the check takes
 
 
 def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
@@ -145,18 +146,19 @@ def chaotic(p: Parameters, P: np.ndarray, st: Settings) -> bool:
     (:func:`cosim.analysis.largest_lyapunov` on the library's period map, as the classification's
     LLE) separates faster than ``st.chaos_stop`` per period over the last ``CHAOS_PERIODS``.
 
-    A settling transient contracts (a negative exponent), quasi-periodic motion has none; the
-    gearbox's chaotic points separate at 2 per period (median; ``benchmarks/bench_map_costs.py``).
+    A settling transient contracts (a negative exponent), quasi-periodic motion has none (the
+    maps' quasi-periodic points: below 0.03 per period); the maps' chaotic points separate at 2.3
+    and 5.1 per period (medians over the (ω, T_dr) and (ω, e_r) maps).
     """
     from .analysis import largest_lyapunov
     from .analysis.gearbox import gearbox_period_map
 
-    L = CHAOS_ALIGN + CHAOS_PERIODS + 1
-    if st.chaos_stop <= 0 or len(P) < L:
+    if st.chaos_stop <= 0 or len(P) < CHAOS_STATES:
         return False
     m = gearbox_period_map(p, st.step_bound(p))
-    ly = largest_lyapunov(m, P[-L], CHAOS_PERIODS, d0=1e-6, norm_scale=m.norm_scale, period=m.T,
-                          project=m.project, n_align=CHAOS_ALIGN, reference=P[-L:])
+    ref = P[-CHAOS_STATES:]
+    ly = largest_lyapunov(m, ref[0], CHAOS_PERIODS, d0=1e-6, norm_scale=m.norm_scale, period=m.T,
+                          project=m.project, n_align=CHAOS_ALIGN, reference=ref)
     return ly.lle_per_period > st.chaos_stop
 
 
@@ -223,7 +225,7 @@ def run_settled(
             jumped, y, jumps, hist = y, j[0], jumps + 1, hist[:0]
             verify = VERIFY if j[1] <= 2 else SAMPLED  # a first check; SAMPLED periods in all
         else:
-            if not checked and done < n_cap and len(r.P) > CHAOS_ALIGN + CHAOS_PERIODS:
+            if not checked and done < n_cap and len(r.P) >= CHAOS_STATES:
                 checked = True  # once, on the first block that has not settled
                 if chaotic(p, r.P[:, :16], st):
                     break  # chaos beyond doubt: the full record from here

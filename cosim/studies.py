@@ -91,8 +91,7 @@ class Settings:
     #                            full record would have left it (cosim.settle.advance_free_rotation)
     chaos_stop: float = 0.0  # > 0, with settle_tol > 0: the transient also ends when the first block
     #                          that has not settled shows a largest Lyapunov exponent above this per
-    #                          period (cosim.settle.chaotic: motion that no longer transient will
-    #                          settle); 0: such points run to the cap
+    #                          period (cosim.settle.chaotic); 0: such points run to the cap
 
     def __post_init__(self) -> None:
         for name in ("t_transient", "t_transient_cont", "h_max", "tol", "settle_tol", "lle_stop",

@@ -107,13 +107,14 @@ class Session:
             raise StepError(f"{self.failure}; no further steps (restore a saved state)")
         if not (dt > 0 and math.isfinite(dt)):
             raise StepError(f"communication step {dt!r} must be > 0 and finite")
+        tq = tuple(tq)  # (a sequence or an array; a tuple is passed through as it is)
         if tq != self._tq_ok:  # (a law checked once holds: the usual step repeats it)
             w = self._omega_limit  # the bounds of INPUT_LIMITS inline (NaN fails every test)
             if not (len(tq) == 8 and abs(tq[0]) <= TORQUE_LIMIT and abs(tq[1]) <= TORQUE_LIMIT
                     and abs(tq[2]) <= w and abs(tq[3]) <= PHASE_LIMIT and abs(tq[4]) <= TORQUE_LIMIT
                     and abs(tq[5]) <= TORQUE_LIMIT and abs(tq[6]) <= w and abs(tq[7]) <= PHASE_LIMIT):
                 self._check_inputs(t, tq)
-            self._tq_ok = tuple(tq)
+            self._tq_ok = tq
         if not abs(t - self.stepper.t) <= 1e-9 * max(1.0, abs(t)):  # also refuses a NaN t
             raise StepError(f"step starts at t={t!r} s but the model is at t={self.stepper.t!r} s")
         status = self.stepper.advance(t + dt, tq, self.outputs)
