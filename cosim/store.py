@@ -340,9 +340,10 @@ class Store:
         if not 0 <= i < self.n_points:
             raise IndexError(f"point index {i} outside the grid of {self.n_points} points")
         scalars: dict[str, Any] = {"index": i, "hash": self.digest}
+        schema = fields(self.spec.get("spectra", ()))
         buf = io.BytesIO()
         with h5py.File(buf, "w") as f:
-            for k, fl in fields(self.spec.get("spectra", ())).items():
+            for k, fl in schema.items():
                 if fl.kind == "array":
                     if rec.get(k) is not None:
                         f.create_dataset(k, data=np.asarray(rec[k], float))
@@ -363,7 +364,7 @@ class Store:
             f.write(data)
         os.replace(tmp, dest)
         back = {k: (np.nan if v is None else v) for k, v in json.loads(text).items()}  # as read_point
-        for k, fl in fields(self.spec.get("spectra", ())).items():
+        for k, fl in schema.items():
             if fl.kind == "array":
                 back[k] = None if rec.get(k) is None else np.array(rec[k], float)
         self.written[i] = back
