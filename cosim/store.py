@@ -185,8 +185,7 @@ class Store:
     spec: dict  # the sweep definition (JSON-able), see cosim.sweep.SweepSpec.definition
     digest: str  # SHA-256 of the definition
     shape: tuple[int, ...]
-    #: the points this object wrote, as :meth:`read_point` would read them back (consolidation
-    #: takes them from here instead of reading their files again)
+    #: the points this object wrote, as :meth:`read_point` reads them (consolidation takes these)
     written: dict[int, dict] = field(default_factory=dict, repr=False, compare=False)
 
     # ------------------------------------------------------------------ open
@@ -354,8 +353,7 @@ class Store:
                     scalars[k] = v if fl.kind == "int" or math.isfinite(v) else None  # JSON: NaN -> null
             for k, v in rec["params"].items():
                 scalars["param." + k] = v
-            text = json.dumps(scalars)
-            f.attrs["record"] = text  # one attribute: ~50x faster to read than many
+            f.attrs["record"] = text = json.dumps(scalars)  # one attribute: ~50x faster to read than many
         data = buf.getvalue()
         dest = self.point_path(i)
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
