@@ -39,6 +39,7 @@ import math
 import os
 import re
 import time
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -296,7 +297,7 @@ class Store:
         finally:
             os.close(fd)
 
-    def verify(self, skip: set[str] = frozenset()) -> list[tuple[str, str]]:
+    def verify(self, skip: AbstractSet[str] = frozenset()) -> list[tuple[str, str]]:
         """Check every point file (but those named in ``skip``) against its checksum; move the
         bad ones aside (``*.bad``).
 
