@@ -178,7 +178,16 @@ class FMUHost:
         raise ValueError(f"{self.name}.{name}: type {v.type} not supported")
 
     def set(self, t: float = 0.0, **values: Any) -> None:
-        """Set variables by name; a status above Warning raises :class:`CosimError`."""
+        """Set variables by name; a status above Warning raises :class:`CosimError` naming the
+        variable. The Reals go in one fmi2SetReal call (a point's 58 parameters: 0.2 ms one by
+        one); when it fails, one by one again, to name the culprit."""
+        reals = {k: float(val) for k, val in values.items() if self.var(k).type == "Real"}
+        if len(reals) > 1:
+            n = len(reals)
+            vr = (ctypes.c_uint * n)(*[self.vars[k].vr for k in reals])
+            status = self._raw["fmi2SetReal"](self._inst, vr, n, (ctypes.c_double * n)(*reals.values()))
+            if status <= WARNING:
+                values = {k: val for k, val in values.items() if k not in reals}
         for k, val in values.items():
             self.check(self.set_value(k, val), f"setting {k}={val!r}", t)
 

@@ -89,6 +89,53 @@ def _unpollute_sys_path(resources):
 _PINNED_GLOBALS = []
 
 
+def _unused(*_args):
+    raise RuntimeError("the FMU's accessors serve its variables")
+
+
+def _make_interface():
+    """The FMU's variables in value-reference order (pythonfmu's ``vars``) and the accessors'
+    tables: value reference -> name of the Real and the Integer parameters and inputs, -> index
+    in the output vector of the Real and the Integer outputs."""
+    vars_, reals, ints, real_outputs, int_outputs = {}, {}, {}, {}, {}
+
+    def add(var, table, key):
+        vr = var.value_reference = len(vars_)
+        var.getter = var.setter = _unused  # the class's accessors serve every request
+        vars_[vr] = var
+        table[vr] = key
+
+    for name, (_default, _unit, desc, kind) in lib.PARAMETERS.items():
+        add((Integer if kind == "int" else Real)(
+            name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed, description=desc),
+            ints if kind == "int" else reals, name)
+    for name, (_default, _unit, desc) in lib.INPUTS.items():
+        add(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                 description=desc), reals, name)
+    for i, (name, desc, kind) in enumerate(lib.OUTPUTS):
+        add((Integer if kind == "int" else Real)(
+            name, causality=Fmi2Causality.output,
+            variability=Fmi2Variability.discrete if kind == "int" else Fmi2Variability.continuous,
+            initial=Fmi2Initial.calculated, description=desc),
+            int_outputs if kind == "int" else real_outputs, i)
+    return vars_, reals, ints, real_outputs, int_outputs
+
+
+# made once per process and shared by every instance (one per fmi2Instantiate and one per
+# fmi2Reset, which runs __init__ again): registering the 86 variables anew cost 0.5 ms a reset.
+# A variable holds no reference to an instance. (This file runs again, in the same globals, at
+# each instantiation.)
+_INTERFACE = globals().get("_INTERFACE") or _make_interface()
+_VARIABLES, _REALS, _INTS, _REAL_OUTPUTS, _INT_OUTPUTS = _INTERFACE
+
+
+def _named(table, vr):
+    try:
+        return table[vr]
+    except KeyError:
+        raise TypeError(f"no variable of this type with value reference {vr}") from None
+
+
 class GearRotorBearing(Fmi2Slave):
     author = "gearbox-fmu developers"
     description = ("8-DOF spur gear-rotor-bearing system (SGRBS): backlash, static transmission "
@@ -111,29 +158,14 @@ class GearRotorBearing(Fmi2Slave):
         self._error = None
         self._start_time = 0.0
         self._restored = False  # a state set before initialisation survives exit_initialization_mode
-        for name, (default, _unit, desc, kind) in lib.PARAMETERS.items():
+        for name, (default, *_rest) in lib.PARAMETERS.items():
             setattr(self, name, default)
-            var = (Integer if kind == "int" else Real)(
-                name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                description=desc)
-            self.register_variable(var)
-        for name, (default, _unit, desc) in lib.INPUTS.items():
+        for name, (default, *_rest) in lib.INPUTS.items():
             setattr(self, name, default)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous, description=desc))
         self._set_outputs(lib.initial_outputs())
         self._in_init = False
         self._preview_values = None
-        self._output_index = {}  # value reference -> index in the output vector (Real outputs)
-        for i, (name, desc, kind) in enumerate(lib.OUTPUTS):
-            cls = Integer if kind == "int" else Real
-            if kind != "int":
-                self._output_index[len(self.vars)] = i  # the reference register_variable assigns
-            self.register_variable(cls(
-                name, causality=Fmi2Causality.output,
-                variability=Fmi2Variability.discrete if kind == "int" else Fmi2Variability.continuous,
-                initial=Fmi2Initial.calculated, description=desc,
-                getter=(lambda i=i: int(self._vals[i])) if kind == "int" else (lambda i=i: self._vals[i])))
+        self.vars = _VARIABLES
 
     def _set_outputs(self, out):
         self._out = out
@@ -150,20 +182,35 @@ class GearRotorBearing(Fmi2Slave):
             except Exception:  # reported at exit_initialization_mode
                 self._set_outputs(lib.initial_outputs())
 
+    # The accessors serve every value reference themselves (the C front end has checked it is one
+    # of this type and may be set): the shared variables hold no reference to an instance.
     def get_real(self, vrs):
         if self._in_init:
             self._preview()
+        vals = self._vals
         try:  # outputs only (the usual request): straight from the output list
-            index = self._output_index
-            vals = self._vals
-            return [vals[index[vr]] for vr in vrs]
+            return [vals[_REAL_OUTPUTS[vr]] for vr in vrs]
         except KeyError:
-            return super().get_real(vrs)
+            return [vals[_REAL_OUTPUTS[vr]] if vr in _REAL_OUTPUTS else self._value(_REALS, vr, float)
+                    for vr in vrs]
 
     def get_integer(self, vrs):
         if self._in_init:
             self._preview()
-        return super().get_integer(vrs)
+        vals = self._vals
+        return [int(vals[_INT_OUTPUTS[vr]]) if vr in _INT_OUTPUTS else self._value(_INTS, vr, int)
+                for vr in vrs]
+
+    def _value(self, table, vr, kind):
+        return kind(getattr(self, _named(table, vr)))
+
+    def set_real(self, vrs, values):
+        for vr, value in zip(vrs, values, strict=True):
+            setattr(self, _named(_REALS, vr), value)
+
+    def set_integer(self, vrs, values):
+        for vr, value in zip(vrs, values, strict=True):
+            setattr(self, _named(_INTS, vr), value)
 
     # -------------------------------------------------------------- life cycle
     # pythonfmu turns a Python exception into fmi2Fatal: no hook below lets one escape. An error

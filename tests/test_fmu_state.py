@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 from fmu_host import DISCARD, OK, Host
 
 PARAMS = {"km": 4.2e8, "b": 30e-6, "rho1": 25e-6, "omega1": 400.0, "dpsi0": 0.05}
@@ -151,6 +152,24 @@ def test_two_instances_in_one_process_are_independent(fmu_path):
     assert np.array_equal(np.array(rows_a), ref_a)
     assert np.array_equal(np.array(rows_b), ref_b)
     assert not np.array_equal(ref_a[:, 1:], ref_b[:, 1:])
+    a.free()
+    b.free()
+
+
+def test_instances_read_back_their_own_parameters_and_a_reset_their_defaults(fmu_path):
+    """The instances share one set of variables (made once per process): every value read back
+    is the instance's own, through fmi2GetReal and fmi2GetInteger, before and after fmi2Reset."""
+    a = Host(fmu_path, "own_a").init(km=4.2e8, z1=25, Td=150.0)
+    b = Host(fmu_path, "own_b").init(km=6e8, z1=30, Td=-80.0)
+    assert a.get(["km", "Td"]).tolist() == [4.2e8, 150.0]
+    assert b.get(["km", "Td"]).tolist() == [6e8, -80.0]
+    assert (a.get_int("z1"), b.get_int("z1")) == (25, 30)
+    b.reset()
+    b.init()
+    starts = {v.name: v.start for v in read_model_description(str(fmu_path)).modelVariables}
+    assert b.get(["km", "Td"]).tolist() == [float(starts["km"]), float(starts["Td"])] != [6e8, -80.0]
+    assert b.get_int("z1") == int(starts["z1"]) != 30
+    assert a.get(["km", "Td"]).tolist() == [4.2e8, 150.0] and a.get_int("z1") == 25
     a.free()
     b.free()
 
