@@ -396,6 +396,12 @@ class Loop:
         plans = [s.plan for s in steppers]
         for s in steppers:  # inputs fed only by constant tabled outputs: set once, at the first step
             s.static_in = s.fmu and not zero_first and self._static_inputs(s, TY, TM)
+        # tabled sources whose outputs never change (e.g. a harmonic torque handed over whole): Z
+        # holds them from the start; P (the values before a step) only feeds extrapolating inputs
+        moving = not all(T is None or bool((T == T[0]).all()) for T in (TY, TM))
+        if not moving and TM is not None:
+            Z[tm] = TM[0]
+        keep_P = any(wb for s in steppers for *_, wb in s.plan) or any(s.extrapolate for s in steppers)
         fmu_time = io_time = 0.0
         changed = False  # the weights hold the ratio of a real step change (not a float's spacing)
         wall0 = perf()
@@ -405,9 +411,9 @@ class Loop:
                 ratio = H / Hs[k - 1]
                 self._rescale(ratio)
                 changed = abs(ratio - 1.0) > 1e-9
-            if TM is not None:  # tabled sources at this step's midpoint
+            if moving and TM is not None:  # tabled sources at this step's midpoint
                 Z[tm] = TM[k]
-            if TY is not None and not jacobi:  # Gauss-Seidel: they are upstream, already at t_{k+1}
+            if moving and TY is not None and not jacobi:  # Gauss-Seidel: upstream, already at t_{k+1}
                 P[ty] = Z[ty]
                 Z[ty] = TY[k + 1]
             first_zero = k == 0 and zero_first
@@ -422,8 +428,8 @@ class Loop:
                 if not (jacobi or first_zero or (k and s.static_in)):  # (static: gathered at k = 0)
                     for uj, yi, wa, wb in s.plan:
                         Z[uj] = wa * Z[yi] + wb * P[yi] if wb else Z[yi]
-                ysl = s.y
-                P[ysl] = Z[ysl]
+                if keep_P:
+                    P[s.y] = Z[s.y]
                 if s.fmu:
                     a = perf()
                     if s.ins and not (k and s.static_in):
@@ -435,14 +441,19 @@ class Loop:
                     e = perf()
                     if st > 1:
                         s.comp.host.check(st, f"fmi2DoStep(t={t:.9g} s, H={H:.9g} s)", t)
-                    self._fmu_read(s, times[k + 1])
+                    if s.ints:
+                        self._fmu_read(s, times[k + 1])
+                    elif s.outs:
+                        st = s.read_y()
+                        if st > 1:
+                            s.comp.host.check(st, "fmi2GetReal", times[k + 1])
                     f = perf()
                     fmu_time += e - b
                     io_time += (b - a) + (f - e)
                 else:
                     self._src_step(s, t, H)
                     self._src_out(s, times[k + 1])
-            if TY is not None and jacobi:  # Jacobi readers took t_k already
+            if moving and TY is not None and jacobi:  # Jacobi readers took t_k already
                 P[ty] = Z[ty]
                 Z[ty] = TY[k + 1]
             for f in notify:
