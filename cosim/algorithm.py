@@ -407,7 +407,7 @@ class Loop:
         wall0 = perf()
         for k in range(n):
             t, H = times[k], Hs[k]
-            if k and (H != Hs[k - 1] or changed):  # a new step size: the extrapolations follow
+            if keep_P and k and (H != Hs[k - 1] or changed):  # a new step size: the extrapolations follow
                 ratio = H / Hs[k - 1]
                 self._rescale(ratio)
                 changed = abs(ratio - 1.0) > 1e-9
