@@ -49,13 +49,13 @@ QUICK_SHAPE = (24, 12)
 #: transient), 16 (at least 8 n) Poincaré periods for a settled nT point, the LLE along the
 #: recorded Poincaré states (79 periods counted, the neighbour alone integrated; stopped after 20
 #: once above 0.5 per period, ten times the exponent that makes a point chaotic whatever the 0-1
-#: test says; a record after the chaos check takes the check's exponent), and a step bound of 1e-4 s (ω h =
-#: 0.66 for the fastest mode, 6554.5 rad/s) but at least 12 steps per mesh period: at 50, 60, 150, 300 and
-#: 880 rad/s a 1T orbit's δ extremes move by 4e-5, 7e-5, 1.8e-4, 4.5e-4 and 6.9e-4 of their range against a 4
-#: times finer step (tests/test_sweep_integrity.py asserts < 1e-3, a tenth of the classification's
-#: tolerance), with 5 times fewer steps than the studies' 2e-5 s below 262 rad/s; a settled point keeps the
-#: studies' clock for the free rotation (cosim.settle), so that it hands on the angle ψ the studies' longer
-#: point would have
+#: test says), and a step bound of 1e-4 s (ω h = 0.66 for the fastest mode, 6554.5 rad/s) but at
+#: least 12 steps per mesh period: at 50, 60, 150, 300 and 880 rad/s a 1T orbit's δ extremes
+#: move by 4e-5, 7e-5, 1.8e-4, 4.5e-4 and 6.9e-4 of their range against a 4 times finer step
+#: (tests/test_sweep_integrity.py asserts < 1e-3, a tenth of the classification's tolerance),
+#: with 5 times fewer steps than the studies' 2e-5 s below 262 rad/s; a settled point keeps the
+#: studies' clock for the free rotation (cosim.settle), so that it hands on the angle ψ the
+#: studies' longer point would have
 MAP_SETTINGS = Settings(
     t_transient=4.0, t_transient_cont=3.0, n_poincare=100, n_window=6, samples_per_T=160, lle_periods=100,
     settle_tol=1e-2, n_poincare_min=16, extrapolate=True, lle_on_record=True, h_max=1e-4, mesh_steps=12,

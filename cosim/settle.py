@@ -30,11 +30,10 @@ The cap is the studies' fixed transient (``t_transient`` from the equilibrium,
 before the cap: the first block that has neither settled nor jumped is checked once
 (:func:`chaotic`: a neighbour along its last 23 Poincaré states, the LLE of the last 20), and
 motion whose neighbour separates faster than ``chaos_stop`` per period goes to the full record
-at once, classified with that exponent (unless the record repeats within 5 × the tolerance:
-chaos that may have died out gets its own LLE). A settling transient contracts and
-quasi-periodic motion has an exponent near 0, so neither is cut; chaos that would still
-settle before the cap (transient chaos) is recorded as it is at the check. A settled nT point
-then records ``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window n periods: all of the
+at once. A settling transient contracts and quasi-periodic motion has an exponent near 0, so
+neither is cut; chaos that would still settle before the cap (transient chaos) is recorded as
+it is at the check. A settled nT point then records
+``max(n_poincare_min, 8 n)`` Poincaré periods (its finely sampled window n periods: all of the
 orbit), enough for the period test (which needs 3 repetitions in the last half); a short record
 that does not confirm the period was still transient, and the next one follows on (``RECORDS``
 short records at most); a point that did not settle, or whose short records do not confirm
@@ -56,7 +55,6 @@ coordinates follow on the true flow, during the record and the next point's tran
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -71,9 +69,6 @@ from .studies import (
     rigid_coordinate,
     turn_free_rotation,
 )
-
-if TYPE_CHECKING:
-    from .analysis.chaos import Lyapunov
 
 #: Poincaré samples of every transient block (the settle test: periods n <= 8; the fit of an
 #: extrapolation: up to 14 free coordinates); without extrapolation each next block doubles
@@ -145,29 +140,26 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
     return None
 
 
-def chaotic(p: Parameters, P: np.ndarray, st: Settings) -> Lyapunov | None:
-    """The exponent of the Poincaré states ``P`` (rows one period apart, a transient block) when
-    they are chaotic beyond doubt, else None: a neighbour integrated along the last
-    ``CHAOS_ALIGN + CHAOS_PERIODS`` of them (:func:`cosim.analysis.largest_lyapunov` on the
-    library's period map, as the classification's LLE) separates faster than ``st.chaos_stop``
-    per period over the last ``CHAOS_PERIODS``.
+def chaotic(p: Parameters, P: np.ndarray, st: Settings) -> bool:
+    """Whether the Poincaré states ``P`` (rows one period apart, a transient block) are chaotic
+    beyond doubt: a neighbour integrated along the last ``CHAOS_ALIGN + CHAOS_PERIODS`` of them
+    (:func:`cosim.analysis.largest_lyapunov` on the library's period map, as the classification's
+    LLE) separates faster than ``st.chaos_stop`` per period over the last ``CHAOS_PERIODS``.
 
     A settling transient contracts (a negative exponent), quasi-periodic motion has none (the
     maps' quasi-periodic points: below 0.03 per period); the maps' chaotic points separate at 2.3
-    and 5.1 per period (medians over the (ω, T_dr) and (ω, e_r) maps). The record that follows
-    a chaotic block is classified with this exponent (:func:`run_settled`): it was measured on
-    the periods right before the record, on the same trajectory.
+    and 5.1 per period (medians over the (ω, T_dr) and (ω, e_r) maps).
     """
     from .analysis import largest_lyapunov
     from .analysis.gearbox import gearbox_period_map
 
     if st.chaos_stop <= 0 or len(P) < CHAOS_STATES:
-        return None
+        return False
     m = gearbox_period_map(p, st.step_bound(p))
     ref = P[-CHAOS_STATES:]
     ly = largest_lyapunov(m, ref[0], CHAOS_PERIODS, d0=1e-6, norm_scale=m.norm_scale, period=m.T,
                           project=m.project, n_align=CHAOS_ALIGN, reference=ref)
-    return ly if ly.lle_per_period > st.chaos_stop else None
+    return ly.lle_per_period > st.chaos_stop
 
 
 def advance_free_rotation(p: Parameters, P: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
@@ -203,7 +195,6 @@ def run_settled(
     hist = np.empty((0, 14))  # Poincaré observables of the trajectory since the last jump or undo
     size = np.zeros(14)
     checked = False  # the chaos check made (once per point)
-    known = None  # the exponent of a block the check found chaotic (the record's LLE)
     while done < n_cap:
         nb = max(2, min(block if jumped is None else verify, n_cap - done))
         ns = min(SAMPLED, nb)
@@ -236,8 +227,7 @@ def run_settled(
         else:
             if not checked and done < n_cap and len(r.P) >= CHAOS_STATES:
                 checked = True  # once, on the first block that has not settled
-                known = chaotic(p, r.P[:, :16], st)
-                if known is not None:
+                if chaotic(p, r.P[:, :16], st):
                     break  # chaos beyond doubt: the full record from here
             block *= 2
     out_st = st
@@ -249,7 +239,7 @@ def run_settled(
             y = advance_free_rotation(p, r.P[:, :16], y, n_cap - done)
     short = n is not None and out_st.n_poincare < st.n_poincare  # a settled point's short record
     r = runner.run_point(p, y, 0.0, out_st)
-    c = classify(r, out_st, lle=known)
+    c = classify(r, out_st)
     for _ in range(RECORDS - 1):
         if not (short and c["n"] < 0):
             break

@@ -19,18 +19,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from fmu_src import fmu_path
 from gearbox_fmu.model import STATE_NAMES, drift_free_speed, rigid_mode_speeds
 from gearbox_fmu.parameters import RPM, Parameters
-
-if TYPE_CHECKING:
-    from .analysis.chaos import Lyapunov
 
 #: signals sampled in the recorded window (all FMU outputs)
 WINDOW_VARS = ("theta_d", "x1", "y1", "theta_1", "x1_dot", "theta_1_dot", "delta", "delta_dot", "Fm")
@@ -442,21 +439,18 @@ def _columns(ds: dict[str, np.ndarray], names) -> np.ndarray:
     return np.column_stack([ds[f"gearbox.{n}"] for n in names])
 
 
-def classify(r: PointResult, st: Settings, lle: Lyapunov | None = None) -> dict:
+def classify(r: PointResult, st: Settings) -> dict:
     """Motion and impact classes of a point from measured indicators (cosim.analysis).
 
     Motion: Poincaré observables free of the free rotation (δ, bearing motions, shaft twists,
     scaled by b); nT when they repeat with period n <= 32 within ``st.tol`` × the window's
     attractor size; else the 0-1 test K on δ at the sections (>= 100 points) and, with
     ``st.lle_periods`` > 0, the largest Lyapunov exponent of the library's period map from the
-    end state (the LLE decides when they disagree), or the exponent ``lle`` measured already on
-    the same trajectory (:func:`cosim.settle.chaotic`, on the periods before the record) unless
-    the record repeats within 5 ``st.tol`` (chaos that may have died out: then its own LLE,
-    which lets a negative one accept that period).
-    Impact: δmax, δmin over all periods from the first to the last Poincaré instant (the FMU's
-    extremes outputs), the sample fractions over the window.
+    end state (the LLE decides when they disagree). Impact: δmax, δmin over all periods from
+    the first to the last Poincaré instant (the FMU's extremes outputs), the sample fractions
+    over the window.
     """
-    from cosim.analysis import classify_motion, impact_class, poincare_period
+    from cosim.analysis import classify_motion, impact_class
     from cosim.analysis.gearbox import gearbox_period_map, observables
 
     p = r.params
@@ -465,13 +459,7 @@ def classify(r: PointResult, st: Settings, lle: Lyapunov | None = None) -> dict:
     out: dict = {}
     try:
         mo = classify_motion(PO, size=size, tol=st.tol, observable=PO[:, 0])
-        if mo.n is None and lle is not None and poincare_period(PO, tol=5 * st.tol, size=size).n is None:
-            mo = classify_motion(
-                PO, size=size, tol=st.tol, observable=PO[:, 0], lle=lle.lle, lle_per_period=lle.lle_per_period
-            )
-            mo = replace(mo, reason=f"{mo.reason}; LLE over the {lle.n_periods} transient periods before "
-                                    "the record")
-        elif mo.n is None and st.lle_periods > 0:
+        if mo.n is None and st.lle_periods > 0:
             from cosim.analysis import largest_lyapunov
 
             m = gearbox_period_map(p, st.step_bound(p))

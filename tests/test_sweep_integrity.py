@@ -363,8 +363,8 @@ def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
 def test_a_chaotic_transient_ends_at_the_chaos_check(fmu_path):
     """With ``chaos_stop``, a chaotic point (220 rad/s at Table 1, the studies' chaotic band) ends
     its transient after the first block and records the full count with the class of the capped
-    transient, classified with the check's exponent; the check says no on a periodic orbit and
-    on a contracting transient, and a settled point never runs it."""
+    transient; the check says no on a periodic orbit and on a contracting transient, and a
+    settled point never runs it."""
     from cosim.settle import SAMPLED, chaotic, run_settled
     from cosim.studies import FMURunner, continue_state
     from gearbox_fmu.parameters import Parameters
@@ -381,9 +381,6 @@ def test_a_chaotic_transient_ends_at_the_chaos_check(fmu_path):
         assert (cc["n_transient"], cc["n_periods"], len(pc.P), cc["settled"]) == (SAMPLED, 100, 100, -1)
         assert cf["n_transient"] == n_cap
         assert cc["motion"] == cf["motion"] == "chaotic" and cc["lle"] * ch.T > 1.0
-        # the record is classified with the check's exponent (the 20 periods before it)
-        assert cc["reason"].endswith("LLE over the 20 transient periods before the record")
-        assert "before the record" not in cf["reason"]
         q, p = Parameters(omega1=300.0), Parameters(omega1=304.0)
         orbit = r.run_point(q, None, 3.0, Settings(n_poincare=30, n_window=1, samples_per_T=8))
         assert not chaotic(q, orbit.P[:, :16], stop)
