@@ -136,6 +136,14 @@ def _named(table, vr):
         raise TypeError(f"no variable of this type with value reference {vr}") from None
 
 
+def _assign(slave, table, vrs, values):
+    try:  # (one try around the loop: a host's inputs are set at every step)
+        for vr, value in zip(vrs, values, strict=True):
+            setattr(slave, table[vr], value)
+    except KeyError as exc:
+        raise TypeError(f"no variable of this type with value reference {exc.args[0]}") from None
+
+
 class GearRotorBearing(Fmi2Slave):
     author = "gearbox-fmu developers"
     description = ("8-DOF spur gear-rotor-bearing system (SGRBS): backlash, static transmission "
@@ -205,12 +213,10 @@ class GearRotorBearing(Fmi2Slave):
         return kind(getattr(self, _named(table, vr)))
 
     def set_real(self, vrs, values):
-        for vr, value in zip(vrs, values, strict=True):
-            setattr(self, _named(_REALS, vr), value)
+        _assign(self, _REALS, vrs, values)
 
     def set_integer(self, vrs, values):
-        for vr, value in zip(vrs, values, strict=True):
-            setattr(self, _named(_INTS, vr), value)
+        _assign(self, _INTS, vrs, values)
 
     # -------------------------------------------------------------- life cycle
     # pythonfmu turns a Python exception into fmi2Fatal: no hook below lets one escape. An error
