@@ -133,7 +133,7 @@ def _named(table, vr):
     try:
         return table[vr]
     except KeyError:
-        raise TypeError(f"no variable of this type with value reference {vr}") from None
+        raise _not_of_type(vr) from None
 
 
 def _assign(slave, table, vrs, values):
@@ -141,7 +141,11 @@ def _assign(slave, table, vrs, values):
         for vr, value in zip(vrs, values, strict=True):
             setattr(slave, table[vr], value)
     except KeyError as exc:
-        raise TypeError(f"no variable of this type with value reference {exc.args[0]}") from None
+        raise _not_of_type(exc.args[0]) from None
+
+
+def _not_of_type(vr):
+    return TypeError(f"no variable of this type with value reference {vr}")
 
 
 class GearRotorBearing(Fmi2Slave):
