@@ -441,12 +441,7 @@ class Loop:
                     e = perf()
                     if st > 1:
                         s.comp.host.check(st, f"fmi2DoStep(t={t:.9g} s, H={H:.9g} s)", t)
-                    if s.ints:
-                        self._fmu_read(s, times[k + 1])
-                    elif s.outs:
-                        st = s.read_y()
-                        if st > 1:
-                            s.comp.host.check(st, "fmi2GetReal", times[k + 1])
+                    self._fmu_read(s, times[k + 1])
                     f = perf()
                     fmu_time += e - b
                     io_time += (b - a) + (f - e)

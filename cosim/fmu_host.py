@@ -181,11 +181,12 @@ class FMUHost:
         """Set variables by name; a status above Warning raises :class:`CosimError` naming the
         variable. The Reals go in one fmi2SetReal call (a point's 58 parameters: 0.2 ms one by
         one); when it fails, one by one again, to name the culprit."""
-        reals = {k: float(val) for k, val in values.items() if self.var(k).type == "Real"}
+        reals = {k: (v.vr, float(val)) for k, val in values.items() if (v := self.var(k)).type == "Real"}
         if len(reals) > 1:
             n = len(reals)
-            vr = (ctypes.c_uint * n)(*[self.vars[k].vr for k in reals])
-            status = self._raw["fmi2SetReal"](self._inst, vr, n, (ctypes.c_double * n)(*reals.values()))
+            vr, x = zip(*reals.values(), strict=True)  # (references, values)
+            status = self._raw["fmi2SetReal"](self._inst, (ctypes.c_uint * n)(*vr), n,
+                                              (ctypes.c_double * n)(*x))
             if status <= WARNING:
                 values = {k: val for k, val in values.items() if k not in reals}
         for k, val in values.items():
