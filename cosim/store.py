@@ -1,10 +1,11 @@
-"""Resumable result store of a sweep: one small netCDF file per point plus a manifest.
+"""Resumable result store of a sweep: one small file per point plus a manifest.
 
 Layout of a store folder::
 
     manifest.json        the sweep definition (axes, base parameters, settings) and its SHA-256
     points.sha256        the manifest's checksum log: the SHA-256 of every point file (sha256sum format)
-    points/00000042.h5   one operating point (flat C-order index 42 of the grid), HDF5
+    points/00000042.npz  one operating point (flat C-order index 42 of the grid; cosim.point_file:
+                         NumPy .npz, or HDF5 .h5 in stores written before)
     consolidated.nc      all points on the grid (a cache of Store.load)
     .lock                held (flock) by the process running the sweep
 
@@ -37,7 +38,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import time
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
@@ -47,8 +47,10 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from . import point_file
+from .point_file import NAME as _POINT
+
 FORMAT = "gearbox-cosim sweep store 2"
-_POINT = re.compile(r"^(\d{8})\.h5$")
 CHECKSUMS = "points.sha256"
 
 
@@ -132,14 +134,6 @@ def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
         os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.ndarray) and v.size == 1:
-        v = v.reshape(())[()]
-    return v.item() if isinstance(v, np.generic) else v
 
 
 class StoreMismatchError(ValueError):
@@ -253,7 +247,14 @@ class Store:
         return int(np.prod(self.shape))
 
     def point_path(self, index: int) -> Path:
-        return self.path / "points" / f"{index:08d}.h5"
+        """The file of point ``index``: the stored one (an older store's may be ``.h5``), else the
+        name a new one gets (:data:`cosim.point_file.SUFFIX`)."""
+        stem = self.path / "points" / f"{index:08d}"
+        for suffix in point_file.SUFFIXES[1:]:
+            old = stem.with_suffix(suffix)
+            if old.exists():
+                return old
+        return stem.with_suffix(point_file.SUFFIX)
 
     def done(self) -> set[int]:
         """Indices of the stored points (complete files only: they appear by an atomic rename)."""
@@ -327,36 +328,31 @@ class Store:
     def write_point(self, rec: dict) -> Path:
         """Write one point record (:data:`SCHEMA` fields, ``index``, ``params``) atomically.
 
-        The HDF5 file is built in memory, its SHA-256 appended to the checksum log, then it is
-        written under a temporary name and renamed into place: a kill at any moment leaves the
-        point complete or absent. No fsync per point (a file lost to a power cut fails its
-        checksum and is recomputed); :meth:`sync` flushes at the end of a sweep.
+        The point file (:mod:`cosim.point_file`) is built in memory, its SHA-256 appended to the
+        checksum log, then it is written under a temporary name and renamed into place: a kill at
+        any moment leaves the point complete or absent. No fsync per point (a file lost to a power
+        cut fails its checksum and is recomputed); :meth:`sync` flushes at the end of a sweep.
         """
-        import io
-
-        import h5py
-
         i = int(rec["index"])
         if not 0 <= i < self.n_points:
             raise IndexError(f"point index {i} outside the grid of {self.n_points} points")
         scalars: dict[str, Any] = {"index": i, "hash": self.digest}
         schema = fields(self.spec.get("spectra", ()))
-        buf = io.BytesIO()
-        with h5py.File(buf, "w") as f:
-            for k, fl in schema.items():
-                if fl.kind == "array":
-                    if rec.get(k) is not None:
-                        f.create_dataset(k, data=np.asarray(rec[k], float))
-                elif fl.kind == "str":
-                    scalars[k] = str(rec.get(k, ""))
-                else:
-                    v = (float if fl.kind == "float" else int)(rec.get(k, _FILL[fl.kind]))
-                    scalars[k] = v if fl.kind == "int" or math.isfinite(v) else None  # JSON: NaN -> null
-            for k, v in rec["params"].items():
-                scalars["param." + k] = v
-            f.attrs["record"] = text = json.dumps(scalars)  # one attribute: ~50x faster to read than many
-        data = buf.getvalue()
-        dest = self.point_path(i)
+        arrays = {}
+        for k, fl in schema.items():
+            if fl.kind == "array":
+                if rec.get(k) is not None:
+                    arrays[k] = np.asarray(rec[k], float)
+            elif fl.kind == "str":
+                scalars[k] = str(rec.get(k, ""))
+            else:
+                v = (float if fl.kind == "float" else int)(rec.get(k, _FILL[fl.kind]))
+                scalars[k] = v if fl.kind == "int" or math.isfinite(v) else None  # JSON: NaN -> null
+        for k, v in rec["params"].items():
+            scalars["param." + k] = v
+        text = json.dumps(scalars)
+        data = point_file.encode(text, arrays)
+        dest = self.path / "points" / f"{i:08d}{point_file.SUFFIX}"
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         self._log_checksum(dest.name, hashlib.sha256(data).hexdigest())
         with open(tmp, "wb") as f:
@@ -365,7 +361,7 @@ class Store:
         back = {k: (np.nan if v is None else v) for k, v in json.loads(text).items()}  # as read_point
         for k, fl in schema.items():
             if fl.kind == "array":
-                back[k] = None if rec.get(k) is None else np.array(rec[k], float)
+                back[k] = arrays.get(k)
         self.written[i] = back
         return dest
 
@@ -379,13 +375,11 @@ class Store:
 
     def read_point(self, index: int) -> dict:
         """One stored point: its attributes, and its arrays (None where absent, e.g. failed)."""
-        import h5py
-
-        with h5py.File(self.point_path(index), "r") as f:
-            rec = {k: (np.nan if v is None else v) for k, v in json.loads(_plain(f.attrs["record"])).items()}
-            for k, fl in fields(self.spec.get("spectra", ())).items():
-                if fl.kind == "array":
-                    rec[k] = f[k][...] if k in f else None
+        rec, arrays = point_file.decode(self.point_path(index))
+        rec = {k: (np.nan if v is None else v) for k, v in rec.items()}
+        for k, fl in fields(self.spec.get("spectra", ())).items():
+            if fl.kind == "array":
+                rec[k] = arrays.get(k)
         return rec
 
     def end_state(self, index: int):

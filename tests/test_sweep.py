@@ -194,7 +194,9 @@ def test_maps_have_legends_and_units(pool_sweep, tmp_path):
 
 def _points(folder: Path) -> dict[str, tuple[int, int]]:
     return {
-        e.name: (e.stat().st_ino, e.stat().st_mtime_ns) for e in os.scandir(folder) if e.name.endswith(".h5")
+        e.name: (e.stat().st_ino, e.stat().st_mtime_ns)
+        for e in os.scandir(folder)
+        if e.name.endswith((".npz", ".h5"))
     }
 
 

@@ -5,6 +5,8 @@ worker; bad definitions are refused before any work; Dask and the local pool agr
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import os
 import shutil
@@ -18,7 +20,8 @@ import h5py
 import numpy as np
 import pytest
 
-from cosim.store import Store
+from cosim import point_file
+from cosim.store import CHECKSUMS, Store
 from cosim.studies import Settings
 from cosim.sweep import run_sweep
 from cosim.sweep_result import SweepResult
@@ -92,8 +95,9 @@ def test_damaged_point_files_are_named_and_recomputed(continued, tmp_path, capsy
     data = bytearray(names[7].read_bytes())  # one byte flipped in the middle
     data[len(data) // 2] ^= 0xFF
     names[7].write_bytes(bytes(data))
-    with h5py.File(names[10], "r+") as f:  # a valid file with one float changed
-        f["poincare"][3, 1] = f["poincare"][3, 1] * (1 + 1e-12)
+    rec, arrays = point_file.decode(names[10])  # a valid file with one float changed
+    arrays["poincare"][3, 1] *= 1 + 1e-12
+    names[10].write_bytes(point_file.encode(json.dumps(rec), arrays))
     rep = run_sweep(spec, store, workers=0, progress=False)
     err = capsys.readouterr().err
     assert sorted(b for b, _ in rep.bad) == sorted(p.name for p in names.values())
@@ -105,6 +109,39 @@ def test_damaged_point_files_are_named_and_recomputed(continued, tmp_path, capsy
     assert rep.computed >= 4 and rep.failed == 0
     _same(res.ds, rep.result().ds)
     assert Store.read(store).verify() == []
+
+
+def test_a_store_of_hdf5_point_files_still_loads_and_resumes(continued, tmp_path):
+    """A store written before the .npz point files (HDF5: the record's JSON in the attribute
+    'record', one dataset per array) consolidates to the same numbers, verifies, and resumes: the
+    points it lacks are computed into .npz files beside the old ones."""
+    spec, path, res = continued
+    store = tmp_path / "old"
+    shutil.copytree(path, store)
+    (store / "consolidated.nc").unlink()
+    st = Store.read(store)
+    log = []
+    for i in range(spec.n_points):
+        new = st.point_path(i)
+        rec, arrays = point_file.decode(new)
+        old = new.with_suffix(".h5")
+        with h5py.File(old, "w") as f:
+            for k, v in arrays.items():
+                f.create_dataset(k, data=v)
+            f.attrs["record"] = json.dumps(rec)
+        new.unlink()
+        log.append(f"{hashlib.sha256(old.read_bytes()).hexdigest()}  points/{old.name}\n")
+    (store / CHECKSUMS).write_text("".join(log))
+    assert Store.read(store).verify() == []
+    _same(res.ds, SweepResult.load(store).ds)
+    (store / "consolidated.nc").unlink()
+    last = [idx[-1] for _, _, idx in spec.chunk_indices()]
+    for i in last:
+        st.point_path(i).unlink()
+    rep = run_sweep(spec, store, workers=0, progress=False)
+    assert rep.computed == len(last) and rep.bad == []
+    assert sorted(p.suffix for p in (store / "points").iterdir()).count(".npz") == len(last)
+    _same(res.ds, rep.result().ds)
 
 
 def test_interrupted_continuation_resumes_to_the_same_numbers(continued, tmp_path):
