@@ -258,14 +258,25 @@ def derivative(p: Parameters, t: float, y: np.ndarray, tq: np.ndarray | None = N
     return dy
 
 
+@njit(cache=True)
+def _mesh_rows(t: np.ndarray, Y: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    """:func:`mesh` at every row of ``Y`` (times ``t``) into ``out`` (n × 2): one compiled call."""
+    sa, ca = math.sin(p[ALPHA]), math.cos(p[ALPHA])
+    for i in range(len(t)):
+        e, de = _error(t[i], p)
+        d, dd, _, _, _, _ = _mesh_core(t[i], Y, i, p, sa, ca, e, de)
+        out[i, 0] = d
+        out[i, 1] = dd
+
+
 def delta(p: Parameters, t: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """δ and δ̇ (eq. 4) along a sampled trajectory ``Y`` (n × 16)."""
-    pk = pack(p)
     t = np.atleast_1d(np.asarray(t, float))
-    Y = np.atleast_2d(Y)
+    Y = np.ascontiguousarray(np.atleast_2d(np.asarray(Y, float)))
+    if Y.shape != (len(t), NSTATE):
+        raise ValueError(f"Y must be {len(t)} x {NSTATE} states (one row per time), not {Y.shape}")
     out = np.empty((len(t), 2))
-    for i in range(len(t)):
-        out[i] = mesh(t[i], Y[i], pk)
+    _mesh_rows(t, Y, pack(p), out)
     return out[:, 0], out[:, 1]
 
 
