@@ -7,15 +7,24 @@ share of points where the map's motion and impact classes equal the sweep's. The
 is what ``bench_map.py`` checks; other rows show whether the agreement holds away from it.
 
     .venv/bin/python benchmarks/bench_map_rows.py results/maps/omega-er --rows 20e-6 300e-6
-        [--preset omega-er] [--workers 2]
+        [--preset omega-er] [--workers 2] [--t-transient 3 6]
+
+``--t-transient``: the studies' sweep once per continued transient given (s; default: the studies'
+own 3 s), each against the map, the sweeps against each other, and the map against the longest
+at the points where all the sweeps agree: whether a difference is the map's or the reference's
+own transient (the lightly damped modes, τ up to 0.95 s, have not died out after 3 s everywhere).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import itertools
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def main() -> None:
@@ -31,7 +40,11 @@ def main() -> None:
     ap.add_argument("--preset", choices=sorted(PRESETS), default="omega-er", help="the preset that made it")
     ap.add_argument("--rows", type=float, nargs="+", required=True, help="values of the second axis (SI)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--t-transient", type=float, nargs="+", default=None, metavar="S",
+                    help="continued transients of the studies' sweeps (s; default: the studies' own)")
     a = ap.parse_args()
+    if a.t_transient is not None and not all(0 < t < 100 for t in a.t_transient):
+        raise SystemExit(f"--t-transient {a.t_transient}: each must be in (0, 100) s")
     spec = PRESETS[a.preset](fmu=str(DEFAULT_FMU))
     if json.loads((a.store / "manifest.json").read_text())["hash"] != spec.digest():
         raise SystemExit(f"{a.store} was not made by --preset {a.preset} with this code and FMU")
@@ -43,14 +56,36 @@ def main() -> None:
             y = float(row[yname])
             if abs(y - v) > 1e-9 * max(abs(v), 1.0):
                 raise SystemExit(f"{yname}={v:g} is not a row of the map (nearest: {y:g})")
-            t0 = time.perf_counter()
-            r = run_sweep(study_row(spec, y), Path(tmp) / f"row{i}", workers=a.workers,
-                          desc=f"studies' sweep, {yname}={y:g}")
-            d = r.result().ds
-            sm = row.motion.values == d.motion.values
-            si = row.impact.values == d.impact.values
-            print(f"{yname} = {y:g}: {sm.size} points, motion {sm.mean():.1%}, impact {si.mean():.1%}, both "
-                  f"{(sm & si).mean():.1%} (the sweep: {time.perf_counter() - t0:.1f} s)")
+            refs = {}
+            for t in a.t_transient or [None]:
+                ref = study_row(spec, y)
+                if t is not None:
+                    st = dataclasses.replace(ref.settings, t_transient_cont=t)
+                    ref = dataclasses.replace(ref, settings=st)
+                t_ref = ref.settings.t_transient_cont
+                t0 = time.perf_counter()
+                d = run_sweep(ref, Path(tmp) / f"row{i}-{t_ref:g}", workers=a.workers,
+                              desc=f"studies' sweep, {yname}={y:g}, {t_ref:g} s").result().ds
+                refs[t_ref] = d
+                print(f"{yname} = {y:g}, the studies' sweep with {t_ref:g} s continued transients: "
+                      f"{_agree(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
+            for (ta, da), (tb, db) in itertools.combinations(refs.items(), 2):
+                print(f"  the {ta:g} s and the {tb:g} s sweeps against each other: {_agree(da, db)}")
+            if len(refs) > 1:
+                first = next(iter(refs.values())).motion.values
+                same = np.logical_and.reduce([d.motion.values == first for d in refs.values()])
+                print(f"  where all {len(refs)} sweeps have the same motion class ({same.sum()} of "
+                      f"{same.size} points): the map {_agree(row, refs[max(refs)], same)}")
+
+
+def _agree(a, b, where=None) -> str:
+    """Shares of points where the sweep Datasets ``a`` and ``b`` have equal motion and impact
+    classes (over ``where``, a mask of their points, if given)."""
+    sm = a.motion.values == b.motion.values
+    si = a.impact.values == b.impact.values
+    if where is not None:
+        sm, si = sm[where], si[where]
+    return f"motion {sm.mean():.1%}, impact {si.mean():.1%}, both {(sm & si).mean():.1%} of {sm.size} points"
 
 
 if __name__ == "__main__":

@@ -158,7 +158,7 @@ def motion_colours(classes: list[str]) -> list[str]:
     return out
 
 
-def _axis(ds, name: str) -> tuple[np.ndarray, str]:
+def axis_display(ds, name: str) -> tuple[np.ndarray, str]:
     """Display values and label of an axis: '<description> <name> [unit]'."""
     units = json.loads(ds.attrs.get("display_units", "{}"))
     si = si_unit(name)
@@ -226,8 +226,8 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None,
     code = np.vectorize({c: i for i, c in enumerate(classes)}.get)(lab).astype(float)
     if ax is None:
         ax = plt.figure(figsize=(7, 5)).add_subplot(111)
-    xv, xl = _axis(ds, x)
-    yv, yl = _axis(ds, y)
+    xv, xl = axis_display(ds, x)
+    yv, yl = axis_display(ds, y)
     cmap = ListedColormap(colours)
     norm = BoundaryNorm(np.arange(len(classes) + 1) - 0.5, len(classes))
     ax.pcolormesh(_edges(xv), _edges(yv), code, cmap=cmap, norm=norm, shading="flat")
@@ -244,6 +244,36 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None,
         ax.plot(xv[jx], yv[jy], ".", color="k", ms=max(1.5, min(6.0, 120.0 / len(xv))), mew=0)
         handles.append(Line2D([], [], ls="", marker=".", color="k", label=f"up ≠ down ({int(differ.sum())})"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    return ax
+
+
+def cost_map(ds, ax=None, x: str | None = None, y: str | None = None):
+    """Colour map (log scale) of the workers' time per grid cell of a 2-D sweep Dataset, both
+    branches of a continuation map summed, in ms; the Axes."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    dims = [d for d in ds["status"].dims if d != "branch"]
+    if len(dims) != 2:
+        raise ValueError(f"a cost map needs a 2-D sweep, this one has axes {dims}")
+    x = x or dims[0]
+    y = y or dims[1]
+    wall = ds["wall"].where(ds["status"] == "ok")
+    cell = (wall.sum("branch", min_count=1) if "branch" in wall.dims else wall).transpose(y, x).values * 1e3
+    if ax is None:
+        ax = plt.figure(figsize=(7, 5)).add_subplot(111)
+    xv, xl = axis_display(ds, x)
+    yv, yl = axis_display(ds, y)
+    finite = cell[np.isfinite(cell) & (cell > 0)]
+    norm = LogNorm(*np.percentile(finite, [1, 99.5])) if finite.size else None
+    m = ax.pcolormesh(_edges(xv), _edges(yv), cell, norm=norm, cmap="magma", shading="flat")
+    ax.figure.colorbar(m, ax=ax, label="worker time per grid cell [ms]" + (", both branches"
+                                                                         if "branch" in wall.dims else ""))
+    ax.set_xlabel(xl)
+    ax.set_ylabel(yl)
+    total = float(np.nansum(cell)) / 1e3
+    ax.set_title(f"where the time goes: {total:.0f} s of worker time, {int(np.isfinite(wall.values).sum())} "
+                 "points", fontsize=9)
     return ax
 
 

@@ -17,7 +17,7 @@ import pytest
 import xarray as xr
 
 import cosim  # noqa: F401  (its one documented preload, before any pythonfmu FMU)
-from cosim.maps import class_map, plot_maps
+from cosim.maps import class_map, cost_map, plot_maps
 from cosim.store import Store, StoreMismatchError
 from cosim.studies import FMURunner, Settings, run_case
 from cosim.sweep import open_store, parse_axis, run_sweep
@@ -190,6 +190,15 @@ def test_maps_have_legends_and_units(pool_sweep, tmp_path):
     assert png.stat().st_size > 10_000
     with pytest.raises(ValueError, match="2-D"):
         class_map(ds.isel(Tdr=0), "motion")
+    # the cost map: each cell the worker time of its point in ms, failed points left blank
+    ax = cost_map(ds)
+    cells = np.ma.masked_invalid(ax.collections[0].get_array())
+    ok = ds["status"].values == "ok"
+    assert cells.count() == ok.sum() and ok.sum() < ok.size
+    assert float(cells.sum()) == pytest.approx(1e3 * float(ds["wall"].values[ok].sum()), rel=1e-9)
+    assert ax.get_xlabel().endswith("[r/min]") and "[ms]" in ax.figure.axes[-1].get_ylabel()
+    with pytest.raises(ValueError, match="2-D"):
+        cost_map(ds.isel(Tdr=0))
 
 
 def _points(folder: Path) -> dict[str, tuple[int, int]]:
