@@ -249,7 +249,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("--branches", choices=("up", "down", "both"), default="both", help="with --continuation")
     p.add_argument("--chunks", type=int, default=2, help="with --continuation: chunks per row and branch")
-    p.add_argument("--preset", choices=sorted(PRESETS), help="a 2-D map of cosim.maps (axes and settings)")
+    p.add_argument("--preset", choices=sorted(PRESETS),
+                   help="a 2-D map of cosim.maps (axes and settings); "
+                   "an --axis of the preset's replaces that axis (a zoom)")
     p.add_argument("--quick", action="store_true", help="with --preset: the quick resolution (24 x 12)")
     p.add_argument(
         "--set", action="append", type=_kv, default=[], metavar="NAME=VALUE", help="base parameter (SI)"
@@ -289,11 +291,18 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
     from .maps import PRESETS
 
     if args.preset:
-        if args.axis:
-            raise ValueError("give --preset or --axis, not both")
         spec = PRESETS[args.preset](quick=args.quick, fmu=str(args.fmu))
         axes, units, base, stt = dict(spec.axes), dict(spec.display_units), spec.base, spec.settings
         cont = dict(continuation=spec.continuation, branches=spec.branches, n_chunks=spec.n_chunks)
+        if len({n for n, _, _ in args.axis}) != len(args.axis):
+            raise ValueError("an axis is given twice")
+        for name, vals, unit in args.axis:  # a zoom: one of the preset's axes over other values (SI)
+            if name not in axes:
+                raise ValueError(f"--axis {name}: --preset {args.preset} has the axes {', '.join(axes)}; "
+                                 "--axis with a preset replaces one of them")
+            axes[name] = vals
+            if unit:
+                units[name] = unit
     else:
         if not args.axis:
             raise ValueError("give at least one --axis (or a --preset)")

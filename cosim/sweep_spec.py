@@ -31,6 +31,7 @@ import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -85,7 +86,7 @@ def axis_values(name: str, values: Iterable[float], unit: str | None = None) -> 
             raise ValueError(f"unit {unit!r} is a unit of {u_si}, but {name} is in {si}")
     e = math.log10(f)
     if e == round(e):  # a decimal prefix (µm, mm, kN·m): the correctly rounded value of 30e-6, not 30 * 1e-6
-        return tuple(float(f"{float(v)!r}e{int(round(e))}") for v in values)
+        return tuple(float(Decimal(repr(float(v))).scaleb(int(round(e)))) for v in values)
     return tuple(float(v) * f for v in values)
 
 

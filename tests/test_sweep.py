@@ -45,6 +45,8 @@ def test_units_axes_and_hash():
     # unit conversion at the edge: 600 r/min = 20 pi rad/s, 30 µm = 3e-5 m
     assert axis_values("omega1", [600.0], "rpm")[0] == pytest.approx(20 * math.pi, rel=1e-12)
     assert axis_values("er", [30.0], "um")[0] == 30e-6  # exactly Table 1's value, not 30 * 1e-6
+    assert axis_values("er", [1e-5, 2.5e-5]) == (1e-5, 2.5e-5)  # SI values in exponent notation
+    assert axis_values("er", [1.5e-3], "um") == (1.5e-9,) and parse_axis("er=1e-5,2e-5")[1] == (1e-5, 2e-5)
     with pytest.raises(ValueError, match="unit of rad/s"):
         axis_values("er", [1.0], "rpm")
     with pytest.raises(KeyError, match="unknown sweep axis"):

@@ -537,6 +537,16 @@ def test_the_cli_sets_the_step_rule_and_the_angle_reset():
     assert not plain.settings.reset_angle and plain.settings.mesh_steps == 12  # the preset's
     assert reset.settings.reset_angle and reset.settings.mesh_steps == 16
     assert reset.digest() != plain.digest()
+    # a zoom: an --axis of the preset's replaces it, with the preset's settings and continuation
+    zoom = spec_from_args(ap.parse_args([*base, "--axis", "omega1=600:700:50", "--axis", "er=20:40:5@um"]))
+    assert zoom.shape == (2, 50, 5) and zoom.settings == plain.settings  # branches, ω, e_r
+    assert zoom.continuation == plain.continuation == "omega1" and zoom.branches == plain.branches
+    assert zoom.axes["omega1"][0] == 600.0 and zoom.axes["er"][-1] == pytest.approx(40e-6, rel=1e-12)
+    assert zoom.display_units == plain.display_units  # er still drawn in µm
+    for bad, msg in ((["--axis", "Tdr=0:10:3"], "has the axes omega1, er"),
+                     (["--axis", "er=1e-5", "--axis", "er=2e-5"], "twice")):
+        with pytest.raises(ValueError, match=msg):
+            spec_from_args(ap.parse_args([*base, *bad]))
 
 
 def test_the_studies_clock_moves_only_the_free_rotation():
