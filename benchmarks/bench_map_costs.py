@@ -102,10 +102,10 @@ def main() -> None:
     for store in a.stores:
         ds = SweepResult.load(store).ds
         datasets.append(ds)
-        kinds, late = costs(ds)
+        by_kind, late = costs(ds)
         print(f"{store}: {int(np.sum(ds['status'].values == 'ok'))} points, "
               f"{float(np.nansum(ds['wall'].values)):.1f} s of worker time")
-        for k, (n, share, mean) in kinds.items():
+        for k, (n, share, mean) in by_kind.items():
             print(f"  {k:<22s} {n:6d} points  {share:6.1%} of the time  {mean * 1e3:6.1f} ms each")
         shares = ", ".join(f"{c:g} s: {v:.2%}" for c, v in late.items())
         print(f"  continued and settled after more than {shares} of the points")

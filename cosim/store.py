@@ -342,7 +342,7 @@ class Store:
         for k, fl in schema.items():
             if fl.kind == "array":
                 if rec.get(k) is not None:
-                    arrays[k] = np.asarray(rec[k], float)
+                    arrays[k] = np.array(rec[k], float)  # a copy: the cache below keeps it
             elif fl.kind == "str":
                 scalars[k] = str(rec.get(k, ""))
             else:
