@@ -45,6 +45,16 @@ def lle_periods(lle: np.ndarray, n_rec: np.ndarray) -> np.ndarray:
     return np.isfinite(lle) * np.maximum(np.asarray(n_rec) - 1, 0)
 
 
+def class_agreement(a, b, where=None) -> str:
+    """Shares of points where the sweep Datasets ``a`` and ``b`` have equal motion and impact
+    classes (over ``where``, a mask of their points, if given)."""
+    sm = a.motion.values == b.motion.values
+    si = a.impact.values == b.impact.values
+    if where is not None:
+        sm, si = sm[where], si[where]
+    return f"motion {sm.mean():.1%}, impact {si.mean():.1%}, both {(sm & si).mean():.1%} of {sm.size} points"
+
+
 def simulated_work(ds) -> dict[str, float]:
     """Simulated seconds per point of a map store: transient, Poincaré record, LLE neighbour (the
     LLE along the record integrates the neighbour over the record), and the floor the
@@ -141,25 +151,22 @@ def main() -> None:
         st = r7.result().ds
         row = ds.sel({yname: y_all[i_ref]})
         same_m = row.motion.values == st.motion.values
-        same_i = row.impact.values == st.impact.values
         print(f"Fig. 7 sweep at the map's {len(full.axes[xname])} speeds (fixed 3 s transients): "
               f"{t7:.1f} s wall; {per_fig7 * 1e3:.1f} ms per point")
-        print(f"classes at the {same_m.size} shared points ({yname} = {y_all[i_ref]:g}, both branches): "
-              f"motion {same_m.mean():.1%}, impact {same_i.mean():.1%}, both {(same_m & same_i).mean():.1%} "
-              "(goal >= 98 %)")
+        print(f"classes at the shared points ({yname} = {y_all[i_ref]:g}, both branches): "
+              f"{class_agreement(row, st)} (goal >= 98 %)")
         if a.self_check:  # how reproducible the reference is: the same sweep, a 0.1 s longer transient
             other = dataclasses.replace(fixed, t_transient_cont=fixed.t_transient_cont + 0.1)
             ref2 = dataclasses.replace(ref, settings=other)
             s2 = run_sweep(ref2, Path(tmp.name) / "fig7-self", scheduler=a.scheduler, workers=a.workers,
                            desc="Fig. 7 sweep, transient + 0.1 s").result().ds
-            m2, i2 = s2.motion.values == st.motion.values, s2.impact.values == st.impact.values
-            print(f"the Fig. 7 sweep against itself with a {other.t_transient_cont:g} s transient: motion "
-                  f"{m2.mean():.1%}, impact {i2.mean():.1%}, both {(m2 & i2).mean():.1%} "
-                  "(the reference's own reproducibility: a ceiling for the map's agreement)")
-            robust = m2 & i2  # points whose class the reference keeps when its history changes
-            print(f"at the {robust.sum()} points where the reference keeps its classes with the longer "
-                  f"transient: map motion {same_m[robust].mean():.1%}, impact {same_i[robust].mean():.1%}, "
-                  f"both {(same_m & same_i)[robust].mean():.1%}; at the other {(~robust).sum()}: motion "
+            print(f"the Fig. 7 sweep against itself with a {other.t_transient_cont:g} s transient: "
+                  f"{class_agreement(s2, st)} (the reference's own reproducibility: a ceiling for the map's "
+                  "agreement)")
+            # points whose classes the reference keeps when its history changes
+            robust = (s2.motion.values == st.motion.values) & (s2.impact.values == st.impact.values)
+            print(f"where the reference keeps its classes with the longer transient: map "
+                  f"{class_agreement(row, st, robust)}; at the other {(~robust).sum()}: motion "
                   f"{same_m[~robust].mean():.1%}")
         up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
         print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")

@@ -30,6 +30,8 @@ import numpy as np
 def main() -> None:
     import json
 
+    from bench_map import class_agreement
+
     from cosim.maps import PRESETS, study_row
     from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
@@ -68,24 +70,14 @@ def main() -> None:
                               desc=f"studies' sweep, {yname}={y:g}, {t_ref:g} s").result().ds
                 refs[t_ref] = d
                 print(f"{yname} = {y:g}, the studies' sweep with {t_ref:g} s continued transients: "
-                      f"{_agree(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
+                      f"{class_agreement(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
             for (ta, da), (tb, db) in itertools.combinations(refs.items(), 2):
-                print(f"  the {ta:g} s and the {tb:g} s sweeps against each other: {_agree(da, db)}")
+                print(f"  the {ta:g} s and the {tb:g} s sweeps against each other: {class_agreement(da, db)}")
             if len(refs) > 1:
                 first = next(iter(refs.values())).motion.values
                 same = np.logical_and.reduce([d.motion.values == first for d in refs.values()])
                 print(f"  where all {len(refs)} sweeps have the same motion class ({same.sum()} of "
-                      f"{same.size} points): the map {_agree(row, refs[max(refs)], same)}")
-
-
-def _agree(a, b, where=None) -> str:
-    """Shares of points where the sweep Datasets ``a`` and ``b`` have equal motion and impact
-    classes (over ``where``, a mask of their points, if given)."""
-    sm = a.motion.values == b.motion.values
-    si = a.impact.values == b.impact.values
-    if where is not None:
-        sm, si = sm[where], si[where]
-    return f"motion {sm.mean():.1%}, impact {si.mean():.1%}, both {(sm & si).mean():.1%} of {sm.size} points"
+                      f"{same.size} points): the map {class_agreement(row, refs[max(refs)], same)}")
 
 
 if __name__ == "__main__":

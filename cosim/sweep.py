@@ -290,12 +290,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def spec_from_args(args: argparse.Namespace) -> SweepSpec:
     from .maps import PRESETS
 
+    if len({n for n, _, _ in args.axis}) != len(args.axis):
+        raise ValueError("an axis is given twice")
     if args.preset:
         spec = PRESETS[args.preset](quick=args.quick, fmu=str(args.fmu))
         axes, units, base, stt = dict(spec.axes), dict(spec.display_units), spec.base, spec.settings
         cont = dict(continuation=spec.continuation, branches=spec.branches, n_chunks=spec.n_chunks)
-        if len({n for n, _, _ in args.axis}) != len(args.axis):
-            raise ValueError("an axis is given twice")
         for name, vals, unit in args.axis:  # a zoom: one of the preset's axes over other values (SI)
             if name not in axes:
                 raise ValueError(f"--axis {name}: --preset {args.preset} has the axes {', '.join(axes)}; "
@@ -307,8 +307,6 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         if not args.axis:
             raise ValueError("give at least one --axis (or a --preset)")
         axes = {n: v for n, v, _ in args.axis}
-        if len(axes) != len(args.axis):
-            raise ValueError("an axis is given twice")
         units = {n: u for n, _, u in args.axis if u}
         base, stt = Parameters(), Settings()
         cont = {}
