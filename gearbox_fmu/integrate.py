@@ -19,10 +19,16 @@ The running extremes of δ (the FMU's ``delta_max``/``delta_min``) are widened s
 segment with the end values and the interior extremum of the cubic Hermite interpolant.
 
 Speed: a grid step evaluates F at its end point (it needs δ there for the crossing test)
-and keeps it in the work array as the next step's first stage, so a step costs four
-evaluations of F; the time-only terms are computed once per stage time; sin, cos of the
-gear angles φ1, φ2 come from libm once per step (at its end, kept for the next step) and are
-turned to the stages by the stage's angle increment (Taylor polynomials, |Δφ| ≲ 0.05).
+and keeps it as the next step's first stage, so a step costs four evaluations of F; the
+time-only terms are computed once per stage time; sin, cos of the gear angles φ1, φ2 come
+from libm once per step (at its end, kept for the next step) and are turned to the stages by
+the stage's angle increment (Taylor polynomials, |Δφ| ≲ 0.05). States and stages are tuples
+(in registers): a run of grid steps (:func:`_grid_run`) keeps the state, its F and the
+angles' sin, cos in registers from step to step and writes them to the work array (the memo)
+only where the run ends; a step with a crossing is split by :func:`_split` and the run goes on
+from there. The arithmetic is that of a step taken alone (:func:`_step`), in the same order:
+the trajectory does not depend on where runs begin and end (1.5x fewer ns a step without
+crossings than one :func:`_step` per grid step, 1.2x with a crossing every 7 steps).
 """
 
 from __future__ import annotations
@@ -43,7 +49,10 @@ from .model import (
     _forcing,
     _mesh_core,
     _mesh_sc,
+    _put_row,
     _rhs_sc,
+    _rhs_t,
+    _row,
     output_vector,
 )
 
@@ -70,8 +79,8 @@ def grid_step(Tm: float, h_max: float = H_MAX) -> float:
 
 # rows of the work array (see :func:`work`); the kernels address states as rows of it, so that
 # no array view is made per step (a view costs two atomic reference-count updates)
-_K1, _K2, _K3, _K4, _TMP, _YC, _YTRY, _KN, _MY, _MK, _SC, _PQ, _Y0, _OUT = range(14)
-_NW = 14
+_K1, _TMP, _YC, _YTRY, _KN, _MY, _MK, _SC, _PQ, _Y0, _OUT = range(11)
+_NW = 11
 _WCOL = 56  # >= len(pack(p)) + 8 (the copy of p and tq in row _PQ)
 # row _SC: [memo valid, memo t, memo δ, memo δ̇, sin α, cos α, p/tq copied, δ max, δ min,
 # start of the span of the δ extremes]
@@ -145,11 +154,41 @@ def _terms(t, k, kind, p, tq, tab):
     return Td, Tg, tab[kind, row, 2], tab[kind, row, 3]
 
 
-@njit(cache=True, error_model="numpy")
-def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
-    """Classical RK4 of size s from (t, w[iy]) into w[iout], given w[ik1] = F(t, w[iy]),
-    S1, C1, S2, C2 = sin, cos of φ1, φ2 at (t, w[iy]) and the time terms (Td, Tg, e, ė) at the
-    midpoint (``fm``) and at t1 = t + s (``f1``).
+@njit(cache=True, inline="always", error_model="numpy")
+def _axpy(y, a, k):
+    """The state tuple y + a k."""
+    return (y[0] + a * k[0], y[1] + a * k[1], y[2] + a * k[2], y[3] + a * k[3],
+            y[4] + a * k[4], y[5] + a * k[5], y[6] + a * k[6], y[7] + a * k[7],
+            y[8] + a * k[8], y[9] + a * k[9], y[10] + a * k[10], y[11] + a * k[11],
+            y[12] + a * k[12], y[13] + a * k[13], y[14] + a * k[14], y[15] + a * k[15])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rk4_sum(y, q, k1, k2, k3, k4):
+    """RK4's end state y + q (k1 + 2 k2 + 2 k3 + k4), q = s / 6, component by component."""
+    return (y[0] + q * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            y[1] + q * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            y[2] + q * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            y[3] + q * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            y[4] + q * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            y[5] + q * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            y[6] + q * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            y[7] + q * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            y[8] + q * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            y[9] + q * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            y[10] + q * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            y[11] + q * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+            y[12] + q * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
+            y[13] + q * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
+            y[14] + q * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]),
+            y[15] + q * (k1[15] + 2.0 * k2[15] + 2.0 * k3[15] + k4[15]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rk4_t(y, k1, s, p, sa, ca, S1, C1, S2, C2, fm, f1):
+    """Classical RK4 of size s from the state tuple y given k1 = F there, S1, C1, S2, C2 = sin, cos
+    of φ1, φ2 there and the time terms (Td, Tg, e, ė) at the midpoint (``fm``) and at the end
+    (``f1``): the end state as a tuple (the stages stay in registers).
 
     The stages' sin, cos of φ1, φ2 are those turned by the stage's angle increment
     (c s (ω + θ̇) of the stage's slope): one libm call per angle and step instead of four.
@@ -157,24 +196,24 @@ def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
     w1 = p[OMEGA1]
     w2 = p[OMEGA2]
     Td, Tg, e, de = fm
-    for i in range(NSTATE):
-        w[_TMP, i] = w[iy, i] + 0.5 * s * w[ik1, i]
-    s1, c1 = _turn(S1, C1, 0.5 * s * (w1 + w[ik1, 3]))
-    s2, c2 = _turn(S2, C2, 0.5 * s * (w2 + w[ik1, 6]))
-    _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K2, s1, c1, s2, c2)
-    for i in range(NSTATE):
-        w[_TMP, i] = w[iy, i] + 0.5 * s * w[_K2, i]
-    s1, c1 = _turn(S1, C1, 0.5 * s * (w1 + w[_K2, 3]))
-    s2, c2 = _turn(S2, C2, 0.5 * s * (w2 + w[_K2, 6]))
-    _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K3, s1, c1, s2, c2)
+    hs = 0.5 * s
+    s1, c1 = _turn(S1, C1, hs * (w1 + k1[3]))
+    s2, c2 = _turn(S2, C2, hs * (w2 + k1[6]))
+    k2, _, _ = _rhs_t(_axpy(y, hs, k1), p, sa, ca, Td, Tg, e, de, s1, c1, s2, c2)
+    s1, c1 = _turn(S1, C1, hs * (w1 + k2[3]))
+    s2, c2 = _turn(S2, C2, hs * (w2 + k2[6]))
+    k3, _, _ = _rhs_t(_axpy(y, hs, k2), p, sa, ca, Td, Tg, e, de, s1, c1, s2, c2)
     Td, Tg, e, de = f1
-    for i in range(NSTATE):
-        w[_TMP, i] = w[iy, i] + s * w[_K3, i]
-    s1, c1 = _turn(S1, C1, s * (w1 + w[_K3, 3]))
-    s2, c2 = _turn(S2, C2, s * (w2 + w[_K3, 6]))
-    _rhs_sc(w, _TMP, p, sa, ca, Td, Tg, e, de, w, _K4, s1, c1, s2, c2)
-    for i in range(NSTATE):
-        w[iout, i] = w[iy, i] + s / 6.0 * (w[ik1, i] + 2.0 * w[_K2, i] + 2.0 * w[_K3, i] + w[_K4, i])
+    s1, c1 = _turn(S1, C1, s * (w1 + k3[3]))
+    s2, c2 = _turn(S2, C2, s * (w2 + k3[6]))
+    k4, _, _ = _rhs_t(_axpy(y, s, k3), p, sa, ca, Td, Tg, e, de, s1, c1, s2, c2)
+    return _rk4_sum(y, s / 6.0, k1, k2, k3, k4)
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4(t, iy, s, t1, ik1, p, tq, sa, ca, iout, w, S1, C1, S2, C2, fm, f1):
+    """:func:`_rk4_t` from (t, w[iy]) with w[ik1] = F there into w[iout] (t1 = t + s)."""
+    _put_row(w, iout, _rk4_t(_row(w, iy), _row(w, ik1), s, p, sa, ca, S1, C1, S2, C2, fm, f1))
 
 
 @njit(cache=True, error_model="numpy")
@@ -201,6 +240,17 @@ def _memo_store(t1, d1, dd1, w):
     w[_SC, 1] = t1
     w[_SC, 2] = d1
     w[_SC, 3] = dd1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _memo_holds(t, y, w):
+    """Whether the memo in ``w`` is F at (t, y) (the end of the step before)."""
+    if not (w[_SC, 0] == 1.0 and w[_SC, 1] == t):
+        return False
+    for i in range(NSTATE):
+        if w[_MY, i] != y[i]:
+            return False
+    return True
 
 
 @njit(cache=True, error_model="numpy")
@@ -262,13 +312,7 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep, k0, k1, tab):
     tol = _TOL_G * (b + 1e-6)
     for i in range(NSTATE):
         w[_Y0, i] = y[i]
-    hit = w[_SC, 0] == 1.0 and w[_SC, 1] == t
-    if hit:
-        for i in range(NSTATE):
-            if w[_MY, i] != y[i]:
-                hit = False
-                break
-    if hit:
+    if _memo_holds(t, y, w):
         ik1 = _MK
         d0, dd0 = w[_SC, 2], w[_SC, 3]
         S1, C1, S2, C2 = w[_SC, 10], w[_SC, 11], w[_SC, 12], w[_SC, 13]
@@ -282,67 +326,164 @@ def _step(t, y, s, t1, p, tq, sa, ca, out, w, keep, k0, k1, tab):
     _rk4(t, _Y0, s, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2, fm, f1)
     d1, dd1 = _end(t1, p, sa, ca, f1, keep, w)
     best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, s)
-    n = 0
-    seg = s  # size of the segment that (d0, dd0) starts
     if best >= 0:  # a crossing: split the step there
         for i in range(NSTATE):
             w[_YC, i] = y[i]
-        tc = t
-        rem = s
-        while True:
-            # Newton on the RK4 sub-step size (w[ik1] = F(tc, w[_YC]))
-            sub = best
-            for _ in range(6):
-                fe = _forcing(tc + sub, p, tq)
-                _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
-                     _forcing(tc + 0.5 * sub, p, tq), fe)
-                dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, fe[2], fe[3])
-                g = dg - best_c
-                if abs(g) <= tol or ddg == 0.0:
-                    break
-                corr = g / ddg
-                nsub = sub - corr
-                if nsub <= 0.0:
-                    nsub = 0.5 * sub
-                elif nsub >= rem:
-                    nsub = 0.5 * (sub + rem)
-                if abs(nsub - sub) <= 1e-14 * s:
-                    sub = nsub
-                    _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
-                         _forcing(tc + 0.5 * sub, p, tq), _forcing(tc + sub, p, tq))
-                    break
+        return _split(t, s, t1, p, tq, sa, ca, out, w, keep, ik1, S1, C1, S2, C2, d0, dd0, d1, dd1,
+                      best, best_c, f1)
+    _extrema(d0, dd0, d1, dd1, s, t1 - s, w)
+    if keep:
+        _memo_store(t1, d1, dd1, w)
+    for i in range(NSTATE):
+        out[i] = w[_OUT, i]
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def _split(t, s, t1, p, tq, sa, ca, out, w, keep, ik1, S1, C1, S2, C2, d0, dd0, d1, dd1, best, best_c, f1):
+    """The rest of :func:`_step` for a step with a crossing (the first at ``best`` from t, of
+    δ = ``best_c``): from the start state in w[_YC] (F there in w[ik1]), the step is split at
+    each crossing, located by Newton iterations on RK4 sub-steps. Returns the crossings located."""
+    b = p[B]
+    tol = _TOL_G * (b + 1e-6)
+    n = 0
+    seg = s  # size of the segment that (d0, dd0) starts
+    tc = t
+    rem = s
+    while True:
+        # Newton on the RK4 sub-step size (w[ik1] = F(tc, w[_YC]))
+        sub = best
+        for _ in range(6):
+            fe = _forcing(tc + sub, p, tq)
+            _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
+                 _forcing(tc + 0.5 * sub, p, tq), fe)
+            dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, fe[2], fe[3])
+            g = dg - best_c
+            if abs(g) <= tol or ddg == 0.0:
+                break
+            corr = g / ddg
+            nsub = sub - corr
+            if nsub <= 0.0:
+                nsub = 0.5 * sub
+            elif nsub >= rem:
+                nsub = 0.5 * (sub + rem)
+            if abs(nsub - sub) <= 1e-14 * s:
                 sub = nsub
-            n += 1
+                _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
+                     _forcing(tc + 0.5 * sub, p, tq), _forcing(tc + sub, p, tq))
+                break
+            sub = nsub
+        n += 1
+        for i in range(NSTATE):
+            w[_YC, i] = w[_YTRY, i]
+        tc += sub
+        rem -= sub
+        ik1 = _K1
+        Td, Tg, e, de = _forcing(tc, p, tq)
+        S1, C1, S2, C2 = _trig(tc, w, _YC, p)
+        dc, ddc = _rhs_sc(w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
+        _extrema(d0, dd0, dc, ddc, sub, tc - sub, w)
+        d0, dd0, seg = dc, ddc, rem
+        if rem <= 1e-13 * s:
             for i in range(NSTATE):
-                w[_YC, i] = w[_YTRY, i]
-            tc += sub
-            rem -= sub
-            ik1 = _K1
-            Td, Tg, e, de = _forcing(tc, p, tq)
-            S1, C1, S2, C2 = _trig(tc, w, _YC, p)
-            dc, ddc = _rhs_sc(w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
-            _extrema(d0, dd0, dc, ddc, sub, tc - sub, w)
-            d0, dd0, seg = dc, ddc, rem
-            if rem <= 1e-13 * s:
-                for i in range(NSTATE):
-                    out[i] = w[_YC, i]
-                return n
-            fm = _forcing(tc + 0.5 * rem, p, tq)
-            _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2, fm, f1)
-            if n >= _MAX_CROSSINGS:
-                keep = False
-                d1, dd1 = _end(t1, p, sa, ca, f1, False, w)
-                break
-            d1, dd1 = _end(t1, p, sa, ca, f1, keep, w)
-            best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, rem)
-            if best < 0:
-                break
+                out[i] = w[_YC, i]
+            return n
+        fm = _forcing(tc + 0.5 * rem, p, tq)
+        _rk4(tc, _YC, rem, t1, ik1, p, tq, sa, ca, _OUT, w, S1, C1, S2, C2, fm, f1)
+        if n >= _MAX_CROSSINGS:
+            keep = False
+            d1, dd1 = _end(t1, p, sa, ca, f1, False, w)
+            break
+        d1, dd1 = _end(t1, p, sa, ca, f1, keep, w)
+        best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, rem)
+        if best < 0:
+            break
     _extrema(d0, dd0, d1, dd1, seg, t1 - seg, w)
     if keep:
         _memo_store(t1, d1, dd1, w)
     for i in range(NSTATE):
         out[i] = w[_OUT, i]
     return n
+
+
+@njit(cache=True, error_model="numpy")
+def _grid_run(k, k_stop, h, y, p, tq, sa, ca, w, tab):
+    """Whole grid steps from grid point k to k_stop (state ``y``, updated in place), as
+    :func:`_step` takes them: returns (grid point reached, crossings located, status).
+
+    While no step crosses δ = ±b, the state, F and sin, cos of φ1, φ2 stay in registers from
+    step to step (the memo of :func:`_step` is written when the run ends); a step with a
+    crossing, or one that starts without the memo, goes through :func:`_step`. The same
+    arithmetic in the same order: the results are those of :func:`_step` step by step.
+    """
+    b = p[B]
+    tol = _TOL_G * (b + 1e-6)
+    ncross = 0
+    buf = w[_TMP, :NSTATE]  # (one view per call, not per step)
+    while k < k_stop:
+        t = k * h
+        if not _memo_holds(t, y, w):  # no memo of F here: one step through _step (it leaves the memo)
+            ncross += _step(t, y, h, (k + 1) * h, p, tq, sa, ca, buf, w, True, k, k + 1, tab)
+            for i in range(NSTATE):
+                y[i] = buf[i]
+            k += 1
+            if _bad(y):
+                return k, ncross, DIVERGED
+            continue
+        ys = _row(w, _MY)
+        k1 = _row(w, _MK)
+        d0, dd0 = w[_SC, 2], w[_SC, 3]
+        S1, C1, S2, C2 = w[_SC, 10], w[_SC, 11], w[_SC, 12], w[_SC, 13]
+        memo = True  # whether the run ends holding the memo in registers (else y holds the state)
+        while k < k_stop:
+            t = k * h
+            t1 = (k + 1) * h
+            f1 = _terms(t1, k + 1, 0, p, tq, tab)
+            fm = _terms(t + 0.5 * h, k, 1, p, tq, tab)
+            yn = _rk4_t(ys, k1, h, p, sa, ca, S1, C1, S2, C2, fm, f1)
+            ph1 = p[OMEGA1] * t1 + yn[3]
+            ph2 = p[OMEGA2] * t1 + yn[6]
+            s1, c1, s2, c2 = math.sin(ph1), math.cos(ph1), math.sin(ph2), math.cos(ph2)
+            kn, d1, dd1 = _rhs_t(yn, p, sa, ca, f1[0], f1[1], f1[2], f1[3], s1, c1, s2, c2)
+            best, best_c = _first_crossing(d0, dd0, d1, dd1, b, tol, h)
+            k += 1
+            if best >= 0:  # split the step (as _step), then on from its memo if it left one
+                _put_row(w, _YC, ys)
+                _put_row(w, _K1, k1)
+                ncross += _split(t, h, t1, p, tq, sa, ca, buf, w, True, _K1, S1, C1, S2, C2,
+                                 d0, dd0, d1, dd1, best, best_c, f1)
+                for i in range(NSTATE):
+                    y[i] = buf[i]
+                if _bad(y):
+                    return k, ncross, DIVERGED
+                if not _memo_holds(t1, y, w):  # the next step goes through _step
+                    memo = False
+                    break
+                ys = _row(w, _MY)
+                k1 = _row(w, _MK)
+                d0, dd0 = w[_SC, 2], w[_SC, 3]
+                S1, C1, S2, C2 = w[_SC, 10], w[_SC, 11], w[_SC, 12], w[_SC, 13]
+                continue
+            _extrema(d0, dd0, d1, dd1, h, t1 - h, w)
+            ys, k1, d0, dd0, S1, C1, S2, C2 = yn, kn, d1, dd1, s1, c1, s2, c2
+            if _bad(ys):
+                for i in range(NSTATE):
+                    y[i] = ys[i]
+                return k, ncross, DIVERGED
+        if memo:  # the memo at grid point k (where the run stopped), the state into y
+            _put_row(w, _MY, ys)
+            _put_row(w, _MK, k1)
+            w[_SC, 0] = 1.0
+            w[_SC, 1] = k * h
+            w[_SC, 2] = d0
+            w[_SC, 3] = dd0
+            w[_SC, 10] = S1
+            w[_SC, 11] = C1
+            w[_SC, 12] = S2
+            w[_SC, 13] = C2
+            for i in range(NSTATE):
+                y[i] = w[_MY, i]
+    return k, ncross, OK
 
 
 @njit(cache=True, error_model="numpy")
@@ -390,12 +531,14 @@ def advance(t_a, y_a, t_b, h, p, tq, y_b, w, tab):
             return t_a, DIVERGED if _bad(y_b) else OK
     else:
         t = k * h
-    while (k + 1) * h <= t_b + eps:
-        _step(k * h, y_a, h, (k + 1) * h, p, tq, sa, ca, y_b, w, True, k, k + 1, tab)
-        _copy(y_b, y_a)
-        k += 1
-        if _bad(y_a):
-            return k * h, DIVERGED
+    k_stop = max(k, math.floor((t_b + eps) / h) - 1)  # the last grid point with k h <= t_b + eps
+    while (k_stop + 1) * h <= t_b + eps:
+        k_stop += 1
+    while k_stop > k and k_stop * h > t_b + eps:
+        k_stop -= 1
+    k, _, status = _grid_run(k, k_stop, h, y_a, p, tq, sa, ca, w, tab)
+    if status != OK:
+        return k * h, DIVERGED
     t = k * h
     if t_b - t > eps:
         _step(t, y_a, t_b - t, t_b, p, tq, sa, ca, y_b, w, False, -1, -1, tab)
@@ -436,7 +579,6 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w, tab):
     sa, ca = _prepare(p, tq, w)
     eps = _SNAP * h
     ybuf = np.empty(NSTATE)
-    ynew = np.empty(NSTATE)
     j = 0
     ne = len(t_eval)
     ncross = 0
@@ -446,7 +588,8 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w, tab):
         _step(t - h, y, t_eval[j] - (t - h), t_eval[j], p, tq, sa, ca, ybuf, w, False, -1, -1, tab)
         _put(ybuf, Y, j)
         j += 1
-    for i in range(n_steps + 1):
+    i = 0
+    while True:
         t = (k0 + i) * h
         while j < ne and t_eval[j] <= t + eps:  # on this grid point
             _put(y, Y, j)
@@ -458,10 +601,15 @@ def sample(t0, y, h, n_steps, t_eval, p, tq, Y, w, tab):
             _step(t, y, t_eval[j] - t, t_eval[j], p, tq, sa, ca, ybuf, w, False, -1, -1, tab)
             _put(ybuf, Y, j)
             j += 1
-        ncross += _step(t, y, h, t1, p, tq, sa, ca, ynew, w, True, k0 + i, k0 + i + 1, tab)
-        _copy(ynew, y)
-        if _bad(y):
+        # whole steps up to the grid point of the next sample time (on it, or in the step after it)
+        m = 1
+        while i + m < n_steps and (j >= ne or t_eval[j] >= (k0 + i + m + 1) * h - eps):
+            m += 1
+        k, nc, status = _grid_run(k0 + i, k0 + i + m, h, y, p, tq, sa, ca, w, tab)
+        ncross += nc
+        if status != OK:
             return ncross, DIVERGED
+        i += m
     return ncross, OK
 
 

@@ -145,21 +145,41 @@ def _mesh_core(t, Y, iy, p, sa, ca, e, de):
     return delta, ddelta, s1, c1, s2, c2
 
 
+@njit(cache=True, inline="always")
+def _row(Y, iy):
+    """The 16 states of row ``iy`` of ``Y`` as a tuple (values in registers, not an array view)."""
+    return (Y[iy, 0], Y[iy, 1], Y[iy, 2], Y[iy, 3], Y[iy, 4], Y[iy, 5], Y[iy, 6], Y[iy, 7],
+            Y[iy, 8], Y[iy, 9], Y[iy, 10], Y[iy, 11], Y[iy, 12], Y[iy, 13], Y[iy, 14], Y[iy, 15])
+
+
+@njit(cache=True, inline="always")
+def _put_row(D, rd, v):
+    """Write the 16-tuple ``v`` into row ``rd`` of ``D``."""
+    for i in range(NSTATE):
+        D[rd, i] = v[i]
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2):
-    """δ, δ̇ (eq. 4) at the state Y[iy] given sin, cos of φ1 = ω1 t + θ1 and φ2 = ω2 t + θ2."""
+def _mesh_t(y, p, sa, ca, e, de, s1, c1, s2, c2):
+    """δ, δ̇ (eq. 4) at the state tuple ``y`` given sin, cos of φ1 = ω1 t + θ1 and φ2 = ω2 t + θ2."""
     w1 = p[OMEGA1]
     w2 = p[OMEGA2]
-    dph1 = w1 + Y[iy, 11]
-    dph2 = w2 + Y[iy, 14]
+    dph1 = w1 + y[11]
+    dph2 = w2 + y[14]
     r1, r2 = p[RHO1], p[RHO2]
-    delta = (p[RB1] * Y[iy, 3] - p[RB2] * Y[iy, 6]
-             + (Y[iy, 1] - Y[iy, 4] + r1 * c1 - r2 * c2) * sa
-             + (Y[iy, 2] - Y[iy, 5] - r1 * s1 - r2 * s2) * ca - e)
-    ddelta = (p[RB1] * Y[iy, 11] - p[RB2] * Y[iy, 14]
-              + (Y[iy, 9] - Y[iy, 12] - r1 * s1 * dph1 + r2 * s2 * dph2) * sa
-              + (Y[iy, 10] - Y[iy, 13] - r1 * c1 * dph1 - r2 * c2 * dph2) * ca - de)
+    delta = (p[RB1] * y[3] - p[RB2] * y[6]
+             + (y[1] - y[4] + r1 * c1 - r2 * c2) * sa
+             + (y[2] - y[5] - r1 * s1 - r2 * s2) * ca - e)
+    ddelta = (p[RB1] * y[11] - p[RB2] * y[14]
+              + (y[9] - y[12] - r1 * s1 * dph1 + r2 * s2 * dph2) * sa
+              + (y[10] - y[13] - r1 * c1 * dph1 - r2 * c2 * dph2) * ca - de)
     return delta, ddelta
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2):
+    """:func:`_mesh_t` at row ``iy`` of ``Y``."""
+    return _mesh_t(_row(Y, iy), p, sa, ca, e, de, s1, c1, s2, c2)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -174,15 +194,24 @@ def _rhs_core(t, Y, iy, p, sa, ca, Td, Tg, e, de, D, rd):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
-    """:func:`_rhs_core` given sin, cos of φ1 and φ2 (the integrator rotates them between stages)."""
+    """:func:`_rhs_t` from row ``iy`` of ``Y`` into row ``rd`` of ``D``; returns δ, δ̇."""
+    dy, d, dd = _rhs_t(_row(Y, iy), p, sa, ca, Td, Tg, e, de, s1, c1, s2, c2)
+    _put_row(D, rd, dy)
+    return d, dd
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rhs_t(y, p, sa, ca, Td, Tg, e, de, s1, c1, s2, c2):
+    """ẏ at the state tuple ``y`` given the time terms and sin, cos of φ1 and φ2 (the integrator
+    rotates them between stages): (ẏ as a tuple, δ, δ̇). The state stays in registers."""
     w1 = p[OMEGA1]
     w2 = p[OMEGA2]
-    d, dd = _mesh_sc(Y, iy, p, sa, ca, e, de, s1, c1, s2, c2)
+    d, dd = _mesh_t(y, p, sa, ca, e, de, s1, c1, s2, c2)
     Fm = p[CM] * dd + p[KM] * backlash(d, p[B])
 
     # drive and load inertias
-    tw1 = p[KT1] * (Y[iy, 0] - Y[iy, 3]) + p[CT1] * (Y[iy, 8] - Y[iy, 11])  # torque in the input shaft
-    tw2 = p[KT2] * (Y[iy, 6] - Y[iy, 7]) + p[CT2] * (Y[iy, 14] - Y[iy, 15])  # torque in the output shaft
+    tw1 = p[KT1] * (y[0] - y[3]) + p[CT1] * (y[8] - y[11])  # torque in the input shaft
+    tw2 = p[KT2] * (y[6] - y[7]) + p[CT2] * (y[14] - y[15])  # torque in the output shaft
     a_d = (Td - tw1) * p[IJD]
     a_g = (tw2 - Tg) * p[IJG]
 
@@ -191,9 +220,9 @@ def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
     m, r = p[M1], p[RHO1]
     s, c = s1, c1
     eta = p[ETA1]
-    dph2 = (w1 + Y[iy, 11]) ** 2
-    rx = m * r * dph2 * c - p[CX1] * Y[iy, 9] - p[KX1] * Y[iy, 1] - Fm * sa
-    ry = eta * m * r * dph2 * s - m * p[G] - p[CY1] * Y[iy, 10] - p[KY1] * Y[iy, 2] - Fm * ca
+    dph2 = (w1 + y[11]) ** 2
+    rx = m * r * dph2 * c - p[CX1] * y[9] - p[KX1] * y[1] - Fm * sa
+    ry = eta * m * r * dph2 * s - m * p[G] - p[CY1] * y[10] - p[KY1] * y[2] - Fm * ca
     rt = tw1 - Fm * p[RB1]
     a_t1 = (rt + r * (s * rx - eta * c * ry)) * p[IJ1]
     a_x1 = rx * p[IM1] + r * s * a_t1
@@ -202,25 +231,17 @@ def _rhs_sc(Y, iy, p, sa, ca, Td, Tg, e, de, D, rd, s1, c1, s2, c2):
     # gear 2: xg2 = x2 + ρ2 cos φ2, yg2 = y2 + ρ2 sin φ2
     m, r = p[M2], p[RHO2]
     s, c = s2, c2
-    dph2 = (w2 + Y[iy, 14]) ** 2
-    rx = m * r * dph2 * c - p[CX2] * Y[iy, 12] - p[KX2] * Y[iy, 4] + Fm * sa
-    ry = m * r * dph2 * s - m * p[G] - p[CY2] * Y[iy, 13] - p[KY2] * Y[iy, 5] + Fm * ca
+    dph2 = (w2 + y[14]) ** 2
+    rx = m * r * dph2 * c - p[CX2] * y[12] - p[KX2] * y[4] + Fm * sa
+    ry = m * r * dph2 * s - m * p[G] - p[CY2] * y[13] - p[KY2] * y[5] + Fm * ca
     rt = -tw2 + Fm * p[RB2]
     a_t2 = (rt + r * (s * rx - c * ry)) * p[IJ2]
     a_x2 = rx * p[IM2] + r * s * a_t2
     a_y2 = ry * p[IM2] - r * c * a_t2
 
-    for i in range(8):
-        D[rd, i] = Y[iy, 8 + i]
-    D[rd, 8] = a_d
-    D[rd, 9] = a_x1
-    D[rd, 10] = a_y1
-    D[rd, 11] = a_t1
-    D[rd, 12] = a_x2
-    D[rd, 13] = a_y2
-    D[rd, 14] = a_t2
-    D[rd, 15] = a_g
-    return d, dd
+    dy = (y[8], y[9], y[10], y[11], y[12], y[13], y[14], y[15],
+          a_d, a_x1, a_y1, a_t1, a_x2, a_y2, a_t2, a_g)
+    return dy, d, dd
 
 
 @njit(cache=True)

@@ -90,6 +90,29 @@ def test_sampling_does_not_change_the_trajectory() -> None:
     assert np.max(np.abs(b.y - c.y) / _scale(p, t_end)) < 1e-4
 
 
+def test_runs_of_grid_steps_equal_steps_taken_one_by_one() -> None:
+    """The compiled runs keep state and stages in registers between steps: bit for bit the
+    steps one at a time (through the crossings of δ = ±b too), as the FMU and solve take them."""
+    from gearbox_fmu import integrate as K
+    from gearbox_fmu.forcing import forcing_table
+
+    p = Parameters(omega1=650.0, Tdr=900.0)
+    pk, tq = model.pack(p), model.harmonic_torques(p)
+    h = grid_step(p.Tm, 1e-4)
+    n = int(round(0.06 / h))
+    y0 = model.initial_state(p)
+    w, tab = K.work(), forcing_table(pk, tq, h)
+    sa, ca = K._prepare(pk, tq, w)
+    y, out, crossings = y0.copy(), np.empty(16), 0
+    for k in range(n):
+        crossings += K._step(k * h, y, h, (k + 1) * h, pk, tq, sa, ca, out, w, True, k, k + 1, tab)
+        y[:] = out
+    sol = solve(p, n * h, t_eval=np.array([n * h]), h_max=1e-4)
+    assert crossings > 100  # impacts: the runs are cut at many crossings
+    assert sol.n_crossings == crossings
+    np.testing.assert_array_equal(sol.y[-1], y)
+
+
 def test_poincare_samples_every_period() -> None:
     p = Parameters(z1=20, z2=30, omega1=3000 * RPM)
     sol = solve(p, 4.5 * p.T, t_transient=1.2 * p.T, dt=p.T / 5)
