@@ -353,13 +353,17 @@ def _split(t, s, t1, p, tq, sa, ca, out, w, keep, ik1, S1, C1, S2, C2, d0, dd0, 
     while True:
         # Newton on the RK4 sub-step size (w[ik1] = F(tc, w[_YC]))
         sub = best
+        fresh = False  # whether fe and s1e, c1e, s2e, c2e (sin, cos of φ1, φ2) belong to w[_YTRY]
+        sub_eval = sub
         for _ in range(6):
+            sub_eval = sub
             fe = _forcing(tc + sub, p, tq)
             _rk4(tc, _YC, sub, tc + sub, ik1, p, tq, sa, ca, _YTRY, w, S1, C1, S2, C2,
                  _forcing(tc + 0.5 * sub, p, tq), fe)
-            dg, ddg, _, _, _, _ = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, fe[2], fe[3])
+            dg, ddg, s1e, c1e, s2e, c2e = _mesh_core(tc + sub, w, _YTRY, p, sa, ca, fe[2], fe[3])
             g = dg - best_c
             if abs(g) <= tol or ddg == 0.0:
+                fresh = True
                 break
             corr = g / ddg
             nsub = sub - corr
@@ -373,14 +377,21 @@ def _split(t, s, t1, p, tq, sa, ca, out, w, keep, ik1, S1, C1, S2, C2, d0, dd0, 
                      _forcing(tc + 0.5 * sub, p, tq), _forcing(tc + sub, p, tq))
                 break
             sub = nsub
+        else:  # no convergence in 6 iterations (not seen in practice): the last state evaluated
+            sub = sub_eval
+            fresh = True
         n += 1
         for i in range(NSTATE):
             w[_YC, i] = w[_YTRY, i]
         tc += sub
         rem -= sub
         ik1 = _K1
-        Td, Tg, e, de = _forcing(tc, p, tq)
-        S1, C1, S2, C2 = _trig(tc, w, _YC, p)
+        if fresh:  # the time terms and angles of the last Newton evaluation: the same numbers
+            Td, Tg, e, de = fe
+            S1, C1, S2, C2 = s1e, c1e, s2e, c2e
+        else:
+            Td, Tg, e, de = _forcing(tc, p, tq)
+            S1, C1, S2, C2 = _trig(tc, w, _YC, p)
         dc, ddc = _rhs_sc(w, _YC, p, sa, ca, Td, Tg, e, de, w, _K1, S1, C1, S2, C2)
         _extrema(d0, dd0, dc, ddc, sub, tc - sub, w)
         d0, dd0, seg = dc, ddc, rem
