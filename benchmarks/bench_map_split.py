@@ -11,7 +11,7 @@ Three measurements, all in this process, on this machine, in the same run:
    window at T/8 and at T/320: the cost of one communication step (fmpy → pythonfmu → the
    stepper → outputs read back and recorded), and of the smallest run (reset, parameters,
    start state, initialisation, 2 periods).
-2b. **The kernel's floor**: a bare RK4 loop over the same right-hand side (no crossing test,
+2b. **The kernel's floor**: a bare RK4 loop over the same right-hand side, in registers (no crossing test,
    no tables, no memo, the time terms from libm at every stage) against the integrator, at
    60 rad/s (no crossings) and the maps' step, best of 7: how much of a step is bookkeeping.
 3. **One row**: the up branch of the (ω, e_r) map's Table-1 row (200 points, the map's
@@ -68,18 +68,18 @@ def kernel_floor() -> tuple[float, float]:
     @njit
     def bare(y, h, n, p, tq, w):
         sa, ca = K._prepare(p, tq, w)
-        for i in range(16):
-            w[K._Y0, i] = y[i]
+        ys = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7],
+              y[8], y[9], y[10], y[11], y[12], y[13], y[14], y[15])
         for k in range(n):
             t = k * h
             Td, Tg, e, de = K._forcing(t, p, tq)
-            S1, C1, S2, C2 = K._trig(t, w, K._Y0, p)
-            K._rhs_sc(w, K._Y0, p, sa, ca, Td, Tg, e, de, w, K._K1, S1, C1, S2, C2)
-            K._rk4(t, K._Y0, h, t + h, K._K1, p, tq, sa, ca, K._OUT, w, S1, C1, S2, C2,
-                   K._forcing(t + 0.5 * h, p, tq), K._forcing(t + h, p, tq))
-            for i in range(16):
-                w[K._Y0, i] = w[K._OUT, i]
-        return w[K._Y0, 0]
+            ph1 = p[K.OMEGA1] * t + ys[3]
+            ph2 = p[K.OMEGA2] * t + ys[6]
+            S1, C1, S2, C2 = math.sin(ph1), math.cos(ph1), math.sin(ph2), math.cos(ph2)
+            k1, _, _ = K._rhs_t(ys, p, sa, ca, Td, Tg, e, de, S1, C1, S2, C2)
+            ys = K._rk4_t(ys, k1, h, p, sa, ca, S1, C1, S2, C2,
+                          K._forcing(t + 0.5 * h, p, tq), K._forcing(t + h, p, tq))
+        return ys[0]
 
     par = Parameters(omega1=60.0)
     hb = MAP_SETTINGS.step_bound(par)

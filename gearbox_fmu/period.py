@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .forcing import forcing_table
-from .integrate import DIVERGED, H_MAX, grid_step, sample, work
+from .integrate import DIVERGED, H_MAX, grid_step, work
 from .model import NSTATE, STATE_NAMES, harmonic_torques, pack
 from .parameters import Parameters
+from .runs import sample
 
 __all__ = ["PeriodMap", "period_map", "state_scales", "rigid_vectors"]
 

@@ -31,9 +31,9 @@ from .cache import MANIFEST, NUMBA_SUFFIXES, copy_package, digest, shipped_files
 
 PACKAGE = Path(__file__).resolve().parent
 #: the kernels the FMU calls from Python (module, function); their callees are compiled into them
-FMU_ENTRY_POINTS = (("integrate", "advance_outputs"), ("model", "output_vector"))
+FMU_ENTRY_POINTS = (("runs", "advance_outputs"), ("model", "output_vector"))
 #: the library's other entry points (solve, sampling, the right-hand side, a bare Stepper)
-LIBRARY_ENTRY_POINTS = (("integrate", "sample"), ("integrate", "advance"), ("model", "mesh"),
+LIBRARY_ENTRY_POINTS = (("runs", "sample"), ("runs", "advance"), ("model", "mesh"),
                         ("model", "rhs"))
 
 

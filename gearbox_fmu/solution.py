@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .forcing import forcing_table
-from .integrate import _SNAP, H_MAX, OK, extrema, grid_step, reset_extrema, sample, work
+from .integrate import _SNAP, H_MAX, OK, extrema, grid_step, reset_extrema, work
 from .model import NSTATE
+from .runs import sample
 
 
 @dataclass

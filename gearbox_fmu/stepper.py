@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .forcing import NO_TABLE, forcing_table
-from .integrate import advance, advance_outputs, work
+from .integrate import work
 from .model import NSTATE
+from .runs import advance, advance_outputs
 
 
 @dataclass

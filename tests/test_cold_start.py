@@ -93,7 +93,7 @@ def test_fmu_in_its_package_ships_compiled_kernels(fmu_path):
         names = z.namelist()
         built = json.loads(z.read(f"resources/gearbox_fmu/__pycache__/{MANIFEST}"))
     kernels = [n for n in names if n.startswith("resources/gearbox_fmu/__pycache__/")]
-    for entry in ("integrate.advance_outputs", "model.output_vector", "integrate.sample"):
+    for entry in ("runs.advance_outputs", "model.output_vector", "runs.sample"):
         assert any(Path(n).name.startswith(entry + "-") and n.endswith(".nbi") for n in kernels), entry
     import numba
     assert built["numba"] == numba.__version__ and built["compile_seconds"] > 0
@@ -158,7 +158,7 @@ def test_a_compile_is_announced_once_through_the_logger(fmu_path, tmp_path):
     status, _, text = info[0]
     assert status == 0  # fmi2OK: information, not a warning
     assert "compiling the numba kernels" in text and "CPU generic" in text, text
-    assert "integrate.advance_outputs" in text and " s (CPU time on the build machine)" in text, text
+    assert "runs.advance_outputs" in text and " s (CPU time on the build machine)" in text, text
     assert str(tmp_path / "c1") in text  # where numba keeps them
     same = result(start(spec, tmp_path / "c2", tmp_path))
     assert not [m for m in same["messages"] if m[1] == "info"], same["messages"]
@@ -184,7 +184,7 @@ def test_with_numba_cache_dir_set_the_shipped_kernels_are_found_there(fmu_path, 
     numba_dir = tmp_path / "numba"
     r = fresh(fmu_path, tmp_path / "cache", tmp_path, NUMBA_CACHE_DIR=str(numba_dir))
     assert r["misses"] == 0 and r["hits"] > 0, r
-    assert list(numba_dir.rglob("integrate.advance_outputs-*.nbi"))
+    assert list(numba_dir.rglob("runs.advance_outputs-*.nbi"))
     assert not [m for m in r["messages"] if m[1] == "info"]
 
 

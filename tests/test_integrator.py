@@ -188,7 +188,8 @@ def test_forcing_table_equals_the_time_terms_on_the_grid() -> None:
     assert forcing_table(pk, odd, h).shape[1] == 0
     assert forcing_table(pk, tq, h * 1.0001).shape[1] == 0  # a step that does not divide Tm
     # with or without the table: the same trajectory to rounding (30 periods, 500 r/min regime)
-    from gearbox_fmu.integrate import sample, work
+    from gearbox_fmu.integrate import work
+    from gearbox_fmu.runs import sample
 
     n = 30 * P
     ends = []
