@@ -226,13 +226,22 @@ def _end(t1, p, sa, ca, f, keep, w):
 @njit(cache=True, error_model="numpy")
 def _memo_store(t1, d1, dd1, w):
     """Remember F(t1, w[_OUT]) = w[_KN] and δ, δ̇ there (its sin, cos are in w[_SC, 10:14])."""
-    for i in range(NSTATE):
-        w[_MY, i] = w[_OUT, i]
-        w[_MK, i] = w[_KN, i]
+    _memo_put(t1, _row(w, _OUT), _row(w, _KN), d1, dd1, w[_SC, 10], w[_SC, 11], w[_SC, 12], w[_SC, 13], w)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _memo_put(t, y, f, d, dd, S1, C1, S2, C2, w):
+    """The memo: the state tuple y at t, F there (f), δ, δ̇ and sin, cos of φ1, φ2 there."""
+    _put_row(w, _MY, y)
+    _put_row(w, _MK, f)
     w[_SC, 0] = 1.0
-    w[_SC, 1] = t1
-    w[_SC, 2] = d1
-    w[_SC, 3] = dd1
+    w[_SC, 1] = t
+    w[_SC, 2] = d
+    w[_SC, 3] = dd
+    w[_SC, 10] = S1
+    w[_SC, 11] = C1
+    w[_SC, 12] = S2
+    w[_SC, 13] = C2
 
 
 @njit(cache=True, inline="always", error_model="numpy")

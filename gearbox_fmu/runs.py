@@ -31,6 +31,7 @@ from .integrate import (
     Y_BOUND,
     _extrema,
     _memo_holds,
+    _memo_put,
     _prepare,
     _rk4_t,
     _split,
@@ -105,18 +106,9 @@ def _grid_run(k, k_stop, h, y, p, tq, sa, ca, w, tab):
                     y[i] = ys[i]
                 return k, ncross, DIVERGED
         if memo:  # the memo at grid point k (where the run stopped), the state into y
-            _put_row(w, _MY, ys)
-            _put_row(w, _MK, k1)
-            w[_SC, 0] = 1.0
-            w[_SC, 1] = k * h
-            w[_SC, 2] = d0
-            w[_SC, 3] = dd0
-            w[_SC, 10] = S1
-            w[_SC, 11] = C1
-            w[_SC, 12] = S2
-            w[_SC, 13] = C2
+            _memo_put(k * h, ys, k1, d0, dd0, S1, C1, S2, C2, w)
             for i in range(NSTATE):
-                y[i] = w[_MY, i]
+                y[i] = ys[i]
     return k, ncross, OK
 
 
