@@ -9,9 +9,16 @@ so that ``import gearbox_fmu`` (or its parameters) does not import numba.
 from __future__ import annotations
 
 import importlib
+import os
+from pathlib import Path
 from typing import Any
 
 from .parameters import RPM, Parameters
+
+if not os.environ.get("NUMBA_CACHE_DIR"):  # (numba's files beside the sources: see drop_stale_kernels)
+    from .cache import drop_stale_kernels
+
+    drop_stale_kernels(Path(__file__).resolve().parent)
 
 _LAZY = {"H_MAX": "integrate", "grid_step": "integrate", "Solution": "solution", "solve": "solution",
          "PeriodMap": "period", "period_map": "period", "state_scales": "period"}

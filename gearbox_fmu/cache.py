@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -109,6 +110,50 @@ def digest(package_dir: str | os.PathLike, files: Iterable[Path]) -> str:
         h.update(str(p.relative_to(src)).encode() + b"\0")
         h.update(p.read_bytes())
     return h.hexdigest()
+
+
+#: in a source tree's ``__pycache__``: the digest of the kernel sources its numba files belong to
+KERNEL_STAMP = "kernels.sha256"
+
+
+def kernel_sources(package_dir: str | os.PathLike) -> list[Path]:
+    """The package's modules that import numba (its kernels)."""
+    src = Path(package_dir)
+    return [p for p in sorted(src.glob("*.py")) if re.search(r"^from numba import", p.read_text(), re.M)]
+
+
+def drop_stale_kernels(package_dir: str | os.PathLike) -> int:
+    """Remove numba's cache files in ``package_dir/__pycache__`` unless they belong to the kernel
+    sources as they are now, and stamp the folder with those sources' digest.
+
+    numba keys each function's cache on its own source file only, but a kernel compiles in the
+    kernels it calls from the package's other modules (``runs`` calls ``integrate``, which calls
+    ``model``): after an edit of ``model.py`` alone, the cached ``runs.sample`` would still run
+    the old equations. A shipped copy (with the build's manifest) was compiled from its very
+    sources and is left alone. Returns the number of files removed."""
+    cache = Path(package_dir) / "__pycache__"
+    if (cache / MANIFEST).is_file():
+        return 0
+    want = digest(package_dir, kernel_sources(package_dir))
+    stamp = cache / KERNEL_STAMP
+    try:
+        if stamp.read_text().strip() == want:
+            return 0
+    except OSError:
+        pass
+    removed = 0
+    try:
+        cache.mkdir(exist_ok=True)
+        for p in cache.iterdir():
+            if p.suffix in NUMBA_SUFFIXES:
+                p.unlink(missing_ok=True)
+                removed += 1
+        tmp = cache / f".{KERNEL_STAMP}.{os.getpid()}.tmp"
+        tmp.write_text(want)
+        os.replace(tmp, stamp)
+    except OSError:  # a read-only install: numba will not write there either
+        pass
+    return removed
 
 
 def copy_package(package_dir: str | os.PathLike, dest: str | os.PathLike, sources_only: bool = False) -> None:

@@ -17,7 +17,6 @@ import importlib
 import inspect
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -27,7 +26,7 @@ import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from .cache import MANIFEST, NUMBA_SUFFIXES, copy_package, digest, shipped_files
+from .cache import MANIFEST, NUMBA_SUFFIXES, copy_package, digest, drop_stale_kernels, kernel_sources
 
 PACKAGE = Path(__file__).resolve().parent
 #: the kernels the FMU calls from Python (module, function); their callees are compiled into them
@@ -140,8 +139,7 @@ def stage(root: str | os.PathLike) -> Path:
     are removed. The compile runs in a fresh interpreter. (numba checks each function's own
     source file; a kernel inlines functions of the other kernel module, hence one key over all.)"""
     root = Path(root).resolve()
-    sources = [p for p in shipped_files(PACKAGE) if p.suffix == ".py"]
-    kernels = [p for p in sources if re.search(r"^from numba import", p.read_text(), re.M)]
+    kernels = kernel_sources(PACKAGE)
     what = hashlib.sha256(inspect.getsource(warm).encode()).hexdigest()[:6]  # what gets compiled
     py = f"{sys.version_info[0]}{sys.version_info[1]}"
     key = f"{digest(PACKAGE, kernels)[:12]}{what}-py{py}-nb{_numba_version()}"
@@ -210,8 +208,11 @@ def ship(fmu: str | os.PathLike, staged: str | os.PathLike) -> None:
 
 
 def seed(staged: str | os.PathLike, package_dir: str | os.PathLike = PACKAGE) -> int:
-    """Copy the staged kernels into ``package_dir/__pycache__`` (:func:`copy_kernels`): a fresh
-    clone's tests then load instead of compiling. Returns the number of functions seeded."""
+    """Copy the staged kernels into ``package_dir/__pycache__`` (:func:`copy_kernels`), after
+    dropping the ones there that older sources made (:func:`~gearbox_fmu.cache.drop_stale_kernels`):
+    a fresh clone's tests, or an edited tree's, then load instead of compiling. Returns the
+    number of functions seeded."""
+    drop_stale_kernels(package_dir)
     return copy_kernels(Path(staged) / "__pycache__", Path(package_dir) / "__pycache__")
 
 

@@ -159,3 +159,38 @@ def test_lasting_copy_is_private_whole_and_stamped(tmp_path, monkeypatch):
     (src / "a.py").write_text("x = 2\n")
     assert lasting_copy(src) != str(home)  # new content, new copy
     assert not [p for p in (tmp_path / "cache").iterdir() if p.name.startswith(".partial")]
+
+
+def test_numba_files_of_older_kernel_sources_are_dropped(tmp_path):
+    """numba checks a function's own source only; a kernel that calls another module's kernel
+    would keep running its old code after an edit there. The stamp over all kernel sources
+    drops the numba files when any of them changes, and only then; a shipped copy is trusted."""
+    from gearbox_fmu.cache import KERNEL_STAMP, MANIFEST, drop_stale_kernels, kernel_sources
+
+    pkg = tmp_path / "pkg"
+    (pkg / "__pycache__").mkdir(parents=True)
+    (pkg / "model.py").write_text("from numba import njit\n\n\ndef f():\n    return 1\n")
+    (pkg / "runs.py").write_text("from numba import njit\n\nfrom .model import f\n")
+    (pkg / "parameters.py").write_text("X = 1\n")  # not a kernel: its edits keep the cache
+    assert [p.name for p in kernel_sources(pkg)] == ["model.py", "runs.py"]
+
+    def numba_files() -> list[str]:
+        return sorted(p.name for p in (pkg / "__pycache__").iterdir() if p.suffix in (".nbi", ".nbc"))
+
+    def compiled() -> None:  # what numba leaves after compiling runs.g
+        for name in ("runs.g-3.py311.nbi", "runs.g-3.py311.1.nbc"):
+            (pkg / "__pycache__" / name).write_bytes(b"x")
+
+    compiled()
+    assert drop_stale_kernels(pkg) == 2 and numba_files() == []  # no stamp: not known to be current
+    assert (pkg / "__pycache__" / KERNEL_STAMP).is_file()
+    compiled()
+    assert drop_stale_kernels(pkg) == 0 and len(numba_files()) == 2  # the same sources
+    (pkg / "parameters.py").write_text("X = 2\n")
+    assert drop_stale_kernels(pkg) == 0 and len(numba_files()) == 2
+    (pkg / "model.py").write_text("from numba import njit\n\n\ndef f():\n    return 2\n")
+    assert drop_stale_kernels(pkg) == 2 and numba_files() == []  # the callee changed
+    compiled()
+    (pkg / "model.py").write_text("from numba import njit\n\n\ndef f():\n    return 3\n")
+    (pkg / "__pycache__" / MANIFEST).write_text("{}")  # a shipped copy: compiled from its sources
+    assert drop_stale_kernels(pkg) == 0 and len(numba_files()) == 2
