@@ -119,7 +119,8 @@ KERNEL_STAMP = "kernels.sha256"
 def kernel_sources(package_dir: str | os.PathLike) -> list[Path]:
     """The package's modules that import numba (its kernels)."""
     src = Path(package_dir)
-    return [p for p in sorted(src.glob("*.py")) if re.search(r"^from numba import", p.read_text(), re.M)]
+    return [p for p in sorted(src.glob("*.py"))
+            if re.search(r"^from numba import", p.read_text(encoding="utf-8", errors="replace"), re.M)]
 
 
 def drop_stale_kernels(package_dir: str | os.PathLike) -> int:
