@@ -157,11 +157,10 @@ def advance(t_a, y_a, t_b, h, p, tq, y_b, w, tab):
             return t_a, DIVERGED if _bad(y_b) else OK
     else:
         t = k * h
-    k_stop = max(k, math.floor((t_b + eps) / h) - 1)  # the last grid point with k h <= t_b + eps
+    # the last grid point j >= k with j h <= t_b + eps: from below (floor − 1 never overshoots)
+    k_stop = max(k, math.floor((t_b + eps) / h) - 1)
     while (k_stop + 1) * h <= t_b + eps:
         k_stop += 1
-    while k_stop > k and k_stop * h > t_b + eps:
-        k_stop -= 1
     k, _, status = _grid_run(k, k_stop, h, y_a, p, tq, sa, ca, w, tab)
     if status != OK:
         return k * h, DIVERGED
