@@ -166,8 +166,9 @@ class Task:
 
 
 def fmu_guid(path: str | Path) -> str:
-    """The FMU's ``guid`` (a new one at every build), so that a store written with another build
-    of the FMU is not resumed as if it were this one's; "" when the file cannot be read."""
+    """The FMU's ``guid`` (its content's hash, :func:`fmu_src.build.content_guid`: the same for
+    every build from the same sources), so that a store written with another FMU is not resumed
+    as if it were this one's; "" when the file cannot be read."""
     import zipfile
     from xml.etree import ElementTree as ET
 

@@ -6,15 +6,21 @@ initial unknowns, so that fmpy's ``validate_fmu`` and other checkers accept the 
 x86-64 the C front end (:mod:`fmu_src.frontend`) becomes the FMU's binary, in front of
 pythonfmu's.
 
+The GUID is the FMU's content (:func:`content_guid`), not pythonfmu's time-based uuid1: two
+builds from the same sources are the same FMU to a host (and to a sweep store, which is keyed
+by it), and any change to a source, the interface or pythonfmu's binaries gives a new one.
+
 ``python -m fmu_src build [--dest build]`` writes ``build/GearRotorBearing.fmu``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import shutil
 import sys
 import tempfile
+import uuid
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -104,6 +110,31 @@ def complete_model_description(xml: bytes, units: dict[str, str],
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
+def content_guid(xml: bytes, files: dict[str, bytes]) -> str:
+    """A GUID (RFC 4122 layout, version 5 bits) from the SHA-256 of what defines the FMU: its
+    model description without ``guid`` and ``generationDateAndTime``, and every other file by
+    name and content except compiled caches (``__pycache__``: numba's kernels for this machine,
+    which compute the same numbers, are shipped into an FMU after its build)."""
+    root = ET.fromstring(xml)
+    for attr in ("guid", "generationDateAndTime"):
+        root.attrib.pop(attr, None)
+    h = hashlib.sha256(ET.tostring(root, encoding="UTF-8"))
+    for name in sorted(files):
+        if name == "modelDescription.xml" or "__pycache__/" in name:
+            continue
+        data = files[name]
+        h.update(f"{name}\0{len(data)}\0".encode())
+        h.update(data)
+    return str(uuid.UUID(bytes=h.digest()[:16], version=5))
+
+
+def set_guid(xml: bytes, guid: str) -> bytes:
+    """The model description ``xml`` with its ``guid`` attribute set to ``guid``."""
+    root = ET.fromstring(xml)
+    root.set("guid", guid)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
 def build_fmu(script: str | Path, dest: str | Path, project_files: Iterable[str | Path] = (),
               state: bool = True) -> Path:
     """Build one FMU from a pythonfmu script; ``dest`` is the .fmu path to write."""
@@ -132,8 +163,8 @@ def build_fmu(script: str | Path, dest: str | Path, project_files: Iterable[str 
         sys.modules.pop(script.stem, None)
         with zipfile.ZipFile(raw) as zin:
             files = {item.filename: zin.read(item.filename) for item in zin.infolist()}
-    xml = files["modelDescription.xml"] = complete_model_description(files["modelDescription.xml"], units,
-                                                                     feedthrough_free)
+    xml = complete_model_description(files["modelDescription.xml"], units, feedthrough_free)
+    xml = files["modelDescription.xml"] = set_guid(xml, content_guid(xml, files))
     if frontend.supported():  # the C front end in front of pythonfmu's linux64 binary
         files = frontend.install(files, xml)
     with zipfile.ZipFile(dest.with_suffix(".tmp"), "w", zipfile.ZIP_DEFLATED) as zout:

@@ -1,7 +1,9 @@
-"""A sweep's definition covers the FMU build it ran with (its guid): another build's store is not resumed."""
+"""A sweep's definition covers the FMU it ran with (its guid, the FMU's content): another FMU's
+store is not resumed, a rebuild from the same sources's is."""
 
 from __future__ import annotations
 
+import shutil
 import zipfile
 
 from cosim.sweep_spec import SweepSpec, fmu_guid
@@ -29,6 +31,36 @@ def test_digest_follows_the_fmu_build(fmu_path, tmp_path):
     assert SweepSpec(axes, fmu=str(a)).digest() != SweepSpec(axes, fmu=str(b)).digest()
     assert SweepSpec(axes, fmu=str(a)).digest() == SweepSpec(axes, fmu=str(a)).digest()
     assert fmu_guid(tmp_path / "missing.fmu") == ""
+
+
+def test_the_guid_is_the_content_of_the_build(tmp_path):
+    """Two builds from the same sources (new files, new times) give the same guid; one changed
+    byte in a shipped source gives another. (The source FMU: the same build path as the gearbox's.)"""
+    import fmu_src
+    from fmu_src.build import build_fmu
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("HarmonicTorque.py", "source_glue.py"):
+        shutil.copy2(fmu_src.ROOT / "fmu_src" / name, src / name)
+    pkg = src / "sgrbs_sources"
+    pkg.mkdir()
+    for name in ("sources.py", "wind.py"):
+        shutil.copy2(fmu_src.ROOT / "cosim" / name, pkg / name)
+    (pkg / "__init__.py").write_text("")
+
+    def build(tag: str) -> str:
+        path = build_fmu(src / "HarmonicTorque.py", tmp_path / tag / "HarmonicTorque.fmu",
+                         project_files=[pkg, src / "source_glue.py"])
+        return fmu_guid(path)
+
+    first = build("a")
+    (pkg / "wind.py").touch()  # a new time, the same content
+    assert build("b") == first
+    assert len(first) == 36 and first[14] == "5"  # an RFC 4122 layout, version 5
+    with open(pkg / "wind.py", "a") as f:
+        f.write("\n")
+    assert build("c") != first
 
 
 def test_along_names_the_continued_axis_value_once():
