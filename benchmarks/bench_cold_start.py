@@ -47,9 +47,7 @@ slave.enterInitializationMode()
 slave.exitInitializationMode()
 slave.doStep(0.0, 1e-3)
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-from numba.core.registry import CPUDispatcher
-misses = sum(sum(f.stats.cache_misses.values()) for m in ("integrate", "model")
-             for f in vars(sys.modules["gearbox_fmu." + m]).values() if isinstance(f, CPUDispatcher))
+misses = sys.modules["gearbox_fmu.precompile"].cache_stats()["misses"]  # the FMU's library copy
 print("RESULT " + json.dumps({"seconds": seconds, "cpu": cpu, "misses": misses,
                               "lib": sys.modules["gearbox_fmu"].__file__}), flush=True)
 os._exit(0)  # no fmi2FreeInstance: the process ends here

@@ -59,6 +59,22 @@ def _dispatcher(module: str, name: str):  # a numba dispatcher of this package
     return getattr(importlib.import_module(f"{__package__}.{module}"), name)
 
 
+def cache_stats() -> dict[str, int]:
+    """numba's cache hits and misses (a miss is a compile) over every kernel of this package
+    loaded in the process so far: {"hits": n, "misses": m}."""
+    from numba.core.registry import CPUDispatcher
+
+    hits = misses = 0
+    for name, module in list(sys.modules.items()):
+        if module is None or not (name == __package__ or name.startswith(__package__ + ".")):
+            continue
+        for f in vars(module).values():
+            if isinstance(f, CPUDispatcher) and f.__module__ == name:  # each kernel once, where defined
+                hits += sum(f.stats.cache_hits.values())
+                misses += sum(f.stats.cache_misses.values())
+    return {"hits": hits, "misses": misses}
+
+
 def missing_kernels(entry_points: Sequence[tuple[str, str]] = FMU_ENTRY_POINTS,
                     loaded_counts: bool = True) -> list[str]:
     """The entry points numba will compile on their first call here: not in its cache for this

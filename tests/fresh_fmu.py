@@ -29,15 +29,8 @@ def _wait(barrier: Path, parties: int) -> None:
 
 
 def _numba_stats() -> dict:
-    from numba.core.registry import CPUDispatcher
-
-    hits = misses = 0
-    for module in ("gearbox_fmu.integrate", "gearbox_fmu.model"):
-        for f in vars(sys.modules[module]).values():
-            if isinstance(f, CPUDispatcher):
-                hits += sum(f.stats.cache_hits.values())
-                misses += sum(f.stats.cache_misses.values())
-    return {"hits": hits, "misses": misses}
+    """numba's cache hits and misses over the library's kernels (those of the FMU's copy)."""
+    return sys.modules["gearbox_fmu.precompile"].cache_stats()
 
 
 def main() -> None:
