@@ -3,7 +3,8 @@
 The public library API (what the harness may use besides the FMU): ``Parameters`` (Table 1),
 ``solve`` (one run on the compiled kernel, a ``Solution``), ``period_map`` (the n-period map
 for Lyapunov and Floquet analyses) and ``state_scales``. The kernel's names load on first use,
-so that ``import gearbox_fmu`` (or its parameters) does not import numba.
+so that ``import gearbox_fmu`` (or its parameters) does not import numba (unless
+``NUMBA_CACHE_DIR`` is set: numba's rule for its folders there finds the stale files to drop).
 """
 
 from __future__ import annotations
@@ -13,12 +14,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+from .cache import drop_stale_kernels
 from .parameters import RPM, Parameters
 
-if not os.environ.get("NUMBA_CACHE_DIR"):  # (numba's files beside the sources: see drop_stale_kernels)
-    from .cache import drop_stale_kernels
-
-    drop_stale_kernels(Path(__file__).resolve().parent)
+drop_stale_kernels(Path(__file__).resolve().parent, os.environ.get("NUMBA_CACHE_DIR"))
 
 _LAZY = {"H_MAX": "integrate", "grid_step": "integrate", "Solution": "solution", "solve": "solution",
          "PeriodMap": "period", "period_map": "period", "state_scales": "period"}

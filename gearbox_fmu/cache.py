@@ -123,8 +123,19 @@ def kernel_sources(package_dir: str | os.PathLike) -> list[Path]:
             if re.search(r"^from numba import", p.read_text(encoding="utf-8", errors="replace"), re.M)]
 
 
-def drop_stale_kernels(package_dir: str | os.PathLike) -> int:
-    """Remove numba's cache files in ``package_dir/__pycache__`` unless they belong to the kernel
+def numba_cache_folder(package_dir: str | os.PathLike, cache_dir: str | None = None) -> Path:
+    """Where numba keeps the compiled kernels of the package's modules: ``package_dir/__pycache__``,
+    or with ``cache_dir`` (``NUMBA_CACHE_DIR``) numba's folder for that source folder there."""
+    if not cache_dir:
+        return Path(package_dir) / "__pycache__"
+    from numba.core.caching import _CacheLocator  # numba's own rule (a hashed path)
+
+    return Path(cache_dir) / _CacheLocator.get_suitable_cache_subpath(str(Path(package_dir) / "model.py"))
+
+
+def drop_stale_kernels(package_dir: str | os.PathLike, cache_dir: str | None = None) -> int:
+    """Remove numba's cache files of ``package_dir`` (:func:`numba_cache_folder`: beside the
+    sources, or under ``cache_dir``, the ``NUMBA_CACHE_DIR``) unless they belong to the kernel
     sources as they are now, and stamp the folder with those sources' digest.
 
     numba keys each function's cache on its own source file only, but a kernel compiles in the
@@ -132,9 +143,9 @@ def drop_stale_kernels(package_dir: str | os.PathLike) -> int:
     ``model``): after an edit of ``model.py`` alone, the cached ``runs.sample`` would still run
     the old equations. A shipped copy (with the build's manifest) was compiled from its very
     sources and is left alone. Returns the number of files removed."""
-    cache = Path(package_dir) / "__pycache__"
-    if (cache / MANIFEST).is_file():
+    if (Path(package_dir) / "__pycache__" / MANIFEST).is_file():
         return 0
+    cache = numba_cache_folder(package_dir, cache_dir)
     want = digest(package_dir, kernel_sources(package_dir))
     stamp = cache / KERNEL_STAMP
     try:
@@ -144,7 +155,7 @@ def drop_stale_kernels(package_dir: str | os.PathLike) -> int:
         pass
     removed = 0
     try:
-        cache.mkdir(exist_ok=True)
+        cache.mkdir(parents=True, exist_ok=True)
         for p in cache.iterdir():
             if p.suffix in NUMBA_SUFFIXES:
                 p.unlink(missing_ok=True)

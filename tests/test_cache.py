@@ -161,29 +161,50 @@ def test_lasting_copy_is_private_whole_and_stamped(tmp_path, monkeypatch):
     assert not [p for p in (tmp_path / "cache").iterdir() if p.name.startswith(".partial")]
 
 
-def test_numba_files_of_older_kernel_sources_are_dropped(tmp_path):
+@pytest.mark.parametrize("user_folder", [False, True], ids=["beside-sources", "NUMBA_CACHE_DIR"])
+def test_numba_files_of_older_kernel_sources_are_dropped(tmp_path, user_folder):
     """numba checks a function's own source only; a kernel that calls another module's kernel
     would keep running its old code after an edit there. The stamp over all kernel sources
-    drops the numba files when any of them changes, and only then; a shipped copy is trusted."""
-    from gearbox_fmu.cache import KERNEL_STAMP, MANIFEST, drop_stale_kernels, kernel_sources
+    drops the numba files when any of them changes, and only then; a shipped copy is trusted.
+    With NUMBA_CACHE_DIR the files are in numba's folder for the sources there."""
+    from gearbox_fmu.cache import KERNEL_STAMP, MANIFEST, kernel_sources, numba_cache_folder
+    from gearbox_fmu.cache import drop_stale_kernels as drop
 
     pkg = tmp_path / "pkg"
     (pkg / "__pycache__").mkdir(parents=True)
+    user = str(tmp_path / "numba-cache") if user_folder else None
+    cache = numba_cache_folder(pkg, user)
+    if user_folder:  # numba itself, compiling a cached kernel of pkg/model.py, writes there
+        import subprocess
+        import sys
+
+        kernel = "from numba import njit\n\n\n@njit(cache=True)\ndef f():\n    return 1\n"
+        (pkg / "model.py").write_text(kernel)
+        env = {**os.environ, "NUMBA_CACHE_DIR": user, "PYTHONPATH": str(tmp_path)}
+        env.pop("NUMBA_DISABLE_JIT", None)
+        subprocess.run([sys.executable, "-c", "from pkg.model import f; f()"], env=env, check=True)
+        assert any(p.suffix == ".nbi" for p in cache.iterdir())
+        for p in cache.iterdir():
+            p.unlink()
+
+    def drop_stale_kernels(package_dir) -> int:
+        return drop(package_dir, user)
+
     (pkg / "model.py").write_text("from numba import njit\n\n\ndef f():\n    return 1\n")
     (pkg / "runs.py").write_text("from numba import njit\n\nfrom .model import f\n")
     (pkg / "parameters.py").write_text("X = 1\n")  # not a kernel: its edits keep the cache
     assert [p.name for p in kernel_sources(pkg)] == ["model.py", "runs.py"]
 
     def numba_files() -> list[str]:
-        return sorted(p.name for p in (pkg / "__pycache__").iterdir() if p.suffix in (".nbi", ".nbc"))
+        return sorted(p.name for p in cache.iterdir() if p.suffix in (".nbi", ".nbc"))
 
     def compiled() -> None:  # what numba leaves after compiling runs.g
         for name in ("runs.g-3.py311.nbi", "runs.g-3.py311.1.nbc"):
-            (pkg / "__pycache__" / name).write_bytes(b"x")
+            (cache / name).write_bytes(b"x")
 
     compiled()
     assert drop_stale_kernels(pkg) == 2 and numba_files() == []  # no stamp: not known to be current
-    assert (pkg / "__pycache__" / KERNEL_STAMP).is_file()
+    assert (cache / KERNEL_STAMP).is_file()
     compiled()
     assert drop_stale_kernels(pkg) == 0 and len(numba_files()) == 2  # the same sources
     (pkg / "parameters.py").write_text("X = 2\n")
