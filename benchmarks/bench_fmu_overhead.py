@@ -7,7 +7,11 @@ step, so no grid step is taken: what remains is the glue, the session, the stepp
 dense-output sub-step (one RK4 step from the anchor) that every output needs.
 The glue runs the host's ``gearbox_fmu`` when the host has imported it (this script does,
 for the build), so the working tree's library is what is measured.
-Issue 2 asks the ratio gearbox / do-nothing to stay at or below 1.3.
+Issue 2 asks the ratio gearbox / do-nothing to stay at or below 1.3. That is the worst case, a
+drive torque that changes at every step (each step goes through Python). A second pair of runs
+sets the torques to the values they have: then the gearbox's C front end steps natively
+(fmu_src/fmi2_frontend.c, gearbox_fmu/native.py) and its figure is printed beside the same
+do-nothing FMU's.
 
 Usage: python benchmarks/bench_fmu_overhead.py [--steps N]
 """
@@ -82,13 +86,14 @@ class Driven:
         self.fmu.exitInitializationMode()
         self.t, self.dt = 0.0, dt
 
-    def run(self, n: int) -> float:
-        """Wall time [s] of n master steps."""
+    def run(self, n: int, changing: bool = True) -> float:
+        """Wall time [s] of n master steps (``changing``: the drive torque alternates)."""
         fmu, ins, reals, ints, dt = self.fmu, self.ins, self.reals, self.ints, self.dt
+        flip = 1 if changing else 0
         t = self.t
         t0 = time.perf_counter()
         for i in range(n):
-            fmu.setReal(ins, [400.0 + (i & 1), 400.0])  # a changing input (worst case)
+            fmu.setReal(ins, [400.0 + (i & flip), 400.0])  # a changing input (worst case), or the same
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
             fmu.getReal(reals)
             fmu.getInteger(ints)
@@ -103,16 +108,16 @@ class Driven:
         shutil.rmtree(self.unzip, ignore_errors=True)
 
 
-def time_pair(paths: list[Path], n: int, rounds: int, dt: float) -> list[float]:
+def time_pair(paths: list[Path], n: int, rounds: int, dt: float, changing: bool = True) -> list[float]:
     """Best µs per step of each FMU over ``rounds`` alternating runs of n steps (load drifts cancel)."""
     driven = [Driven(p, dt) for p in paths]
     try:
         for d in driven:
-            d.run(min(n, 1000))  # warm up (compiles / loads the kernels)
+            d.run(min(n, 1000), changing)  # warm up (compiles / loads the kernels)
         best = [float("inf")] * len(driven)
         for _ in range(rounds):
             for i, d in enumerate(driven):
-                best[i] = min(best[i], d.run(n))
+                best[i] = min(best[i], d.run(n, changing))
     finally:
         for d in driven:
             d.close()
@@ -139,10 +144,16 @@ def main() -> None:
               f"1 Integer outputs; "
               f"{args.steps} doSteps of {args.dt:g} s per run, best of {args.rounds} alternating runs")
         us_null, us_gear = time_pair([null, GEARBOX], args.steps, args.rounds, args.dt)
-    print(f"do-nothing pythonfmu FMU : {us_null:8.2f} us per step")
-    print(f"GearRotorBearing.fmu     : {us_gear:8.2f} us per step")
+        same_null, same_gear = time_pair([null, GEARBOX], args.steps, args.rounds, args.dt, changing=False)
+    print("a drive torque that changes at every step:")
+    print(f"  do-nothing pythonfmu FMU : {us_null:8.2f} us per step")
+    print(f"  GearRotorBearing.fmu     : {us_gear:8.2f} us per step")
     ratio = us_gear / us_null
-    print(f"ratio gearbox / do-nothing: {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})")
+    print(f"  ratio gearbox / do-nothing: {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})")
+    print("the torques set to the values they have (the gearbox steps natively):")
+    print(f"  do-nothing pythonfmu FMU : {same_null:8.2f} us per step")
+    print(f"  GearRotorBearing.fmu     : {same_gear:8.2f} us per step")
+    print(f"  ratio gearbox / do-nothing: {same_gear / same_null:.2f}")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 All physics lives in the ``gearbox_fmu`` library, shipped in this FMU's resources.
 """
 
+import ctypes
 import operator
 import os
 import sys
@@ -129,6 +130,47 @@ _INTERFACE = globals().get("_INTERFACE") or _make_interface()
 _VARIABLES, _REALS, _INTS, _REAL_OUTPUTS, _INT_OUTPUTS = _INTERFACE
 
 
+class _NativeStep(ctypes.Structure):
+    """fe_native of the C front end (fmu_src/fmi2_frontend.c), field for field: the library's C
+    step (gearbox_fmu.native) and the arrays of the session's stepper it works on."""
+
+    _fields_ = ([("step", ctypes.c_void_p)]
+                + [(n, ctypes.c_void_p) for n in ("f", "y_a", "p", "tq", "y_b", "w", "tab", "out")]
+                + [(n, ctypes.c_longlong) for n in ("n_p", "n_tab", "n_out", "n_y")]
+                + [("out_index", ctypes.c_void_p), ("n_vr", ctypes.c_longlong)])
+
+
+def _native_binder(resources):
+    """The front end's gearbox_native_bind, or None: GEARBOX_FMU_NATIVE=0, pythonfmu's own
+    binary (other platforms), or a front end without it. The library's C step is compiled (or
+    loaded from numba's cache) here, once per process."""
+    try:
+        return _BINDERS[resources]
+    except KeyError:
+        pass
+    _BINDERS[resources] = None
+    if os.environ.get("GEARBOX_FMU_NATIVE", "1") != "0":
+        try:
+            so = os.path.join(os.path.realpath(resources), os.pardir, "binaries", "linux64",
+                              "GearRotorBearing.so")
+            bind = ctypes.CDLL(os.path.normpath(so)).gearbox_native_bind  # the loaded front end itself
+            bind.argtypes, bind.restype = [ctypes.c_void_p], ctypes.c_int
+            import numpy as np
+
+            from gearbox_fmu.native import c_step
+
+            index = np.full(len(_VARIABLES), -1, dtype=np.intc)
+            for vr, i in (*_REAL_OUTPUTS.items(), *_INT_OUTPUTS.items()):
+                index[vr] = i
+            _BINDERS[resources] = (bind, c_step().address, index)
+        except (OSError, AttributeError):
+            pass
+    return _BINDERS[resources]
+
+
+_BINDERS = globals().get("_BINDERS", {})
+
+
 def _named(table, vr):
     try:
         return table[vr]
@@ -178,6 +220,8 @@ class GearRotorBearing(Fmi2Slave):
         self._in_init = False
         self._preview_values = None
         self.vars = _VARIABLES
+        self._native = None  # (arrays, _NativeStep) last handed to the front end
+        self._native_told = False
 
     def _set_outputs(self, out):
         self._out = out
@@ -196,10 +240,33 @@ class GearRotorBearing(Fmi2Slave):
 
     # The accessors serve every value reference themselves (the C front end has checked it is one
     # of this type and may be set): the shared variables hold no reference to an instance.
+    def _bind_native(self):
+        """Hand the front end the C step and the stepper's arrays (again if they changed): the
+        next steps run there until any other call (fmu_src/fmi2_frontend.c, native stepping)."""
+        try:
+            binder = _native_binder(self._resources)
+            if binder is None:
+                return
+            bind, address, index = binder
+            arrays = (*self._session.stepper.native_arrays(), self._out)
+            if self._native is None or any(a is not b for a, b in zip(arrays, self._native[0], strict=True)):
+                f, y_a, p, _tq, _y_b, _w, tab, out = arrays
+                spec = _NativeStep(address, *(a.ctypes.data for a in arrays), len(p), tab.shape[1], len(out),
+                                   len(y_a), index.ctypes.data, len(index))
+                self._native = (arrays, spec)  # (kept alive while the front end holds the pointers)
+            if bind(ctypes.addressof(self._native[1])) and not self._native_told:
+                self._native_told = True
+                self.log("native stepping: fmi2DoStep and the outputs' fmi2Get run in C while nothing "
+                         "else is called (a changed input, a state, a reset go through Python)",
+                         Fmi2Status.ok, category="logAll")
+        except Exception as exc:  # never fatal: the steps stay in Python
+            _BINDERS[self._resources] = None
+            self.log(f"native stepping off: {type(exc).__name__}: {exc}", Fmi2Status.warning)
+
     def get_real(self, vrs):
         if self._in_init:
             self._preview()
-        vals = self._vals
+        vals = self._vals if self._native is None else self._out.tolist()  # (native steps write _out)
         try:  # outputs only (the usual request): straight from the output list
             return [vals[_REAL_OUTPUTS[vr]] for vr in vrs]
         except KeyError:
@@ -209,7 +276,7 @@ class GearRotorBearing(Fmi2Slave):
     def get_integer(self, vrs):
         if self._in_init:
             self._preview()
-        vals = self._vals
+        vals = self._vals if self._native is None else self._out.tolist()
         return [int(vals[_INT_OUTPUTS[vr]]) if vr in _INT_OUTPUTS else self._value(_INTS, vr, int)
                 for vr in vrs]
 
@@ -262,6 +329,7 @@ class GearRotorBearing(Fmi2Slave):
             self.log(f"step failed: {type(exc).__name__}: {exc}", Fmi2Status.error)
             return False
         self._set_outputs(self._session.outputs)
+        self._bind_native()
         return True
 
     # ---------------------------------------------------------- FMU state hooks

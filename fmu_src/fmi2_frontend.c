@@ -104,6 +104,22 @@ static fe_slot* pool;
 static int pool_size;
 static pthread_mutex_t pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
+/* Native stepping: the model may hand over a C function for its communication step and the
+ * arrays it works on (gearbox_native_bind, called from the model's Python during a call of this
+ * instance). While only steps and reads follow, fmi2DoStep and fmi2GetReal of outputs run here
+ * without Python; any other call (a changed input, a parameter, a state, a reset) switches it off
+ * until the model's next step binds again. The field order is the model's (fmu_src/GearRotorBearing.py). */
+typedef long long (*fe_step_fn)(double*, double*, double*, double*, double*, double*, double*, double*,
+                                long long, long long, long long);
+typedef struct {
+    fe_step_fn step;
+    double *f, *y_a, *p, *tq, *y_b, *w, *tab, *out; /* f = [t_a, t, t_b, h] */
+    long long n_p, n_tab, n_out, n_y;
+    const int* out_index; /* per value reference: its index in out (a Real output), else -1 */
+    long long n_vr;
+} fe_native;
+#define FE_NATIVE_MAX_Y 64
+
 typedef struct fe_instance {
     char* name;
     fmi2CallbackFunctions host;  /* the host's callbacks (copied) */
@@ -119,7 +135,18 @@ typedef struct fe_instance {
     int cat_on[FE_NCAT > 0 ? FE_NCAT : 1];
     int error_logged; /* the model logged an error during the current call */
     fe_state* states;
+    fe_native nat;
+    int nat_on;                     /* native stepping bound and valid */
+    int out_index[FE_NVR > 0 ? FE_NVR : 1];
+    double nat_y[FE_NATIVE_MAX_Y];  /* the anchor before a native step (restored if it fails) */
+    double in_val[FE_NVR > 0 ? FE_NVR : 1]; /* the inputs' values last set (in_set), to skip equal sets */
+    unsigned char in_set[FE_NVR > 0 ? FE_NVR : 1];
+    double t_ok;                    /* end of the last successful fmi2DoStep (t_ok_set) */
+    int t_ok_set;
 } fe_instance;
+
+/* the instance whose call into the model runs on this thread (for gearbox_native_bind) */
+static __thread fe_instance* fe_current;
 
 /* pythonfmu's functions */
 typedef struct {
@@ -413,7 +440,61 @@ static fmi2Status after(fe_instance* in, const char* fname, fmi2Status st) {
     return st;
 }
 
-#define CALL(expr) (in->error_logged = 0, (expr))
+#define CALL(expr) (in->error_logged = 0, fe_current = in, (expr))
+
+/* ------------------------------------------------------------- native stepping */
+EXPORT int gearbox_native_bind(const fe_native* a) {
+    fe_instance* in = fe_current;
+    if (!in || !a || !a->step || !a->f || a->n_y <= 0 || a->n_y > FE_NATIVE_MAX_Y || a->n_vr != FE_NVR ||
+        !a->out_index) return 0;
+    for (long long i = 0; i < a->n_vr; i++)
+        if (a->out_index[i] >= a->n_out) return 0;
+    in->nat = *a;
+    memcpy(in->out_index, a->out_index, sizeof(int) * FE_NVR);
+    in->nat_on = 1;
+    return 1;
+}
+
+/* a native step from t over H: 1 done, 0 not taken (then the model's own path takes it) */
+static int native_step(fe_instance* in, double t, double H) {
+    fe_native* n = &in->nat;
+    if (!(fabs(t - n->f[1]) <= 1e-9 * fmax(1.0, fabs(t)))) return 0; /* the model reports the mismatch */
+    double t_a = n->f[0];
+    memcpy(in->nat_y, n->y_a, sizeof(double) * (size_t)n->n_y);
+    n->f[2] = t + H;
+    if (n->step(n->f, n->y_a, n->p, n->tq, n->y_b, n->w, n->tab, n->out, n->n_p, n->n_tab, n->n_out) == 0) return 1;
+    n->f[0] = t_a; /* back to the step's start: the model's path takes it again and reports the failure */
+    memcpy(n->y_a, in->nat_y, sizeof(double) * (size_t)n->n_y);
+    return 0;
+}
+
+/* outputs at vr (of the type checked) from native steps: 1 done, 0 some vr is not an output */
+static int native_outputs(fe_instance* in, const fmi2ValueReference* vr, size_t nvr) {
+    for (size_t i = 0; i < nvr; i++)
+        if (in->out_index[vr[i]] < 0) return 0;
+    return 1;
+}
+
+/* a fmi2SetReal of inputs to the values they have: nothing to tell the model (native stepping stays) */
+static int same_inputs(fe_instance* in, const fmi2ValueReference* vr, size_t nvr, const fmi2Real* value) {
+    for (size_t i = 0; i < nvr; i++)
+        if (FE_VARS[vr[i]].causality != 'i' || !in->in_set[vr[i]] ||
+            memcmp(&in->in_val[vr[i]], &value[i], sizeof(double)) != 0) return 0;
+    return 1;
+}
+
+static void note_inputs(fe_instance* in, const fmi2ValueReference* vr, size_t nvr, const fmi2Real* value) {
+    for (size_t i = 0; i < nvr; i++)
+        if (FE_VARS[vr[i]].causality == 'i') {
+            in->in_val[vr[i]] = value[i];
+            in->in_set[vr[i]] = 1;
+        }
+}
+
+static void native_off(fe_instance* in, int inputs_too) {
+    in->nat_on = 0;
+    if (inputs_too) memset(in->in_set, 0, sizeof in->in_set);
+}
 
 static fe_state* find_state(fe_instance* in, fmi2FMUstate s) {
     for (fe_state* p = in->states; p; p = p->next)
@@ -588,6 +669,7 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefi
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     FE_BEGIN_IF("fmi2EnterInitializationMode", M_INSTANTIATED, in->restored && in->mode == M_STEP_COMPLETE)
+    native_off(in, 0);
     fmi2Status st = after(in, "fmi2EnterInitializationMode", CALL(api.EnterInitializationMode(in->inner)));
     if (st <= fmi2Warning) in->mode = M_INIT;
     return st;
@@ -595,6 +677,8 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     FE_BEGIN("fmi2ExitInitializationMode", M_INIT)
+    native_off(in, 0);
+    in->t_ok_set = 0;
     fmi2Status st = after(in, "fmi2ExitInitializationMode", CALL(api.ExitInitializationMode(in->inner)));
     in->restored = 0;
     if (st <= fmi2Warning) {
@@ -608,6 +692,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
     FE_BEGIN("fmi2Terminate", M_STEP_COMPLETE | M_STEP_FAILED)
+    native_off(in, 0);
     fmi2Status st = after(in, "fmi2Terminate", CALL(api.Terminate(in->inner)));
     if (!in->broken) in->mode = M_TERMINATED;
     return st;
@@ -615,12 +700,36 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     FE_BEGIN("fmi2Reset", M_ANY_LIVE)
+    native_off(in, 1);
+    in->t_ok_set = 0;
     fmi2Status st = after(in, "fmi2Reset", CALL(api.Reset(in->inner)));
     if (!in->broken) {
         in->mode = M_INSTANTIATED;
         in->initialized = in->restored = 0;
     }
     return st;
+}
+
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    FE_BEGIN("fmi2GetReal", M_GET)
+    if (!check_refs(in, "fmi2GetReal", vr, nvr, value, 'R', 0)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (in->nat_on && native_outputs(in, vr, nvr)) {
+        for (size_t i = 0; i < nvr; i++) value[i] = in->nat.out[in->out_index[vr[i]]];
+        return fmi2OK;
+    }
+    return after(in, "fmi2GetReal", CALL(api.GetReal(in->inner, vr, nvr, value)));
+}
+
+EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    FE_BEGIN("fmi2GetInteger", M_GET)
+    if (!check_refs(in, "fmi2GetInteger", vr, nvr, value, 'I', 0)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (in->nat_on && native_outputs(in, vr, nvr)) { /* (the model's int() of the output's double) */
+        for (size_t i = 0; i < nvr; i++) value[i] = (fmi2Integer)in->nat.out[in->out_index[vr[i]]];
+        return fmi2OK;
+    }
+    return after(in, "fmi2GetInteger", CALL(api.GetInteger(in->inner, vr, nvr, value)));
 }
 
 #define GETTER(T, ctype, letter)                                                                       \
@@ -630,19 +739,29 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
         if (nvr == 0) return fmi2OK;                                                                   \
         return after(in, "fmi2Get" #T, CALL(api.Get##T(in->inner, vr, nvr, value)));                   \
     }
-GETTER(Real, fmi2Real, 'R')
-GETTER(Integer, fmi2Integer, 'I')
 GETTER(Boolean, fmi2Boolean, 'B')
 GETTER(String, fmi2String, 'S')
+
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    FE_BEGIN("fmi2SetReal", M_SET)
+    if (!check_refs(in, "fmi2SetReal", vr, nvr, value, 'R', 1)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (in->nat_on && same_inputs(in, vr, nvr, value)) return fmi2OK;
+    native_off(in, 0);
+    fmi2Status st = after(in, "fmi2SetReal", CALL(api.SetReal(in->inner, vr, nvr, value)));
+    if (st < fmi2Error) note_inputs(in, vr, nvr, value);
+    else memset(in->in_set, 0, sizeof in->in_set); /* the model may have taken part of them */
+    return st;
+}
 
 #define SETTER(T, ctype, letter)                                                                             \
     EXPORT fmi2Status fmi2Set##T(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const ctype value[]) { \
         FE_BEGIN("fmi2Set" #T, M_SET)                                                                        \
         if (!check_refs(in, "fmi2Set" #T, vr, nvr, value, letter, 1)) return fmi2Error;                      \
         if (nvr == 0) return fmi2OK;                                                                         \
+        native_off(in, 0);                                                                                   \
         return after(in, "fmi2Set" #T, CALL(api.Set##T(in->inner, vr, nvr, value)));                         \
     }
-SETTER(Real, fmi2Real, 'R')
 SETTER(Integer, fmi2Integer, 'I')
 SETTER(Boolean, fmi2Boolean, 'B')
 
@@ -656,6 +775,7 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
             return fmi2Error;
         }
     if (nvr == 0) return fmi2OK;
+    native_off(in, 0);
     return after(in, "fmi2SetString", CALL(api.SetString(in->inner, vr, nvr, value)));
 }
 
@@ -703,6 +823,8 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
         return fmi2Error;
     }
     int was = in->mode;
+    native_off(in, 1); /* the model takes other arrays and inputs */
+    in->t_ok_set = 0;
     fmi2Status st = after(in, "fmi2SetFMUstate", CALL(api.SetFMUstate(in->inner, s->inner)));
     if (st >= fmi2Error) {
         in->mode = M_ERROR; /* the model could not take the state (it logged why) */
@@ -851,13 +973,27 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
                communicationStepSize);
         return fmi2Error;
     }
+    if (in->nat_on && native_step(in, currentCommunicationPoint, communicationStepSize)) {
+        in->t_ok = in->nat.f[1];
+        in->t_ok_set = 1;
+        return fmi2OK;
+    }
+    native_off(in, 0); /* the model's step binds it again */
     fmi2Status st = CALL(api.DoStep(in->inner, currentCommunicationPoint, communicationStepSize,
                                     noSetFMUStatePriorToCurrentPoint));
     if (st == fmi2Discard) { /* the model could not compute the step: it logged why */
         in->mode = M_STEP_FAILED;
+        native_off(in, 0);
         return st;
     }
-    return after(in, "fmi2DoStep", st);
+    st = after(in, "fmi2DoStep", st);
+    if (st <= fmi2Warning) {
+        in->t_ok = currentCommunicationPoint + communicationStepSize;
+        in->t_ok_set = 1;
+    } else {
+        native_off(in, 0);
+    }
+    return st;
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {
@@ -877,6 +1013,10 @@ EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi
     if (s != fmi2LastSuccessfulTime || !value) {
         fe_log(in, fmi2Error, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
         return fmi2Error;
+    }
+    if (in->t_ok_set) { /* steps may have run here without the model seeing them */
+        *value = in->t_ok;
+        return fmi2OK;
     }
     return after(in, "fmi2GetRealStatus", CALL(api.GetRealStatus(in->inner, s, value)));
 }

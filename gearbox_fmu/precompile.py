@@ -29,8 +29,10 @@ from pathlib import Path
 from .cache import MANIFEST, NUMBA_SUFFIXES, copy_package, digest, drop_stale_kernels, kernel_sources
 
 PACKAGE = Path(__file__).resolve().parent
-#: the kernels the FMU calls from Python (module, function); their callees are compiled into them
-FMU_ENTRY_POINTS = (("runs", "advance_outputs"), ("model", "output_vector"))
+#: the C step the FMU's front end calls (a numba cfunc, :func:`gearbox_fmu.native.c_step`)
+NATIVE = ("native", "_step")
+#: the kernels the FMU calls (module, function); their callees are compiled into them
+FMU_ENTRY_POINTS = (("runs", "advance_outputs"), ("model", "output_vector"), NATIVE)
 #: the library's other entry points (solve, sampling, the right-hand side, a bare Stepper)
 LIBRARY_ENTRY_POINTS = (("runs", "sample"), ("runs", "advance"), ("model", "mesh"),
                         ("model", "rhs"))
@@ -42,6 +44,7 @@ def warm() -> None:
     from .integrate import grid_step
     from .interface import INPUTS, PARAMETERS, TORQUE_INPUTS, start
     from .model import derivative, harmonic_torques, initial_state, pack
+    from .native import c_step
     from .parameters import Parameters
     from .solution import solve
     from .stepper import Stepper
@@ -53,6 +56,7 @@ def warm() -> None:
     solve(p, p.Tm).mesh()  # sample, mesh
     derivative(p, 0.0, y0)  # rhs
     Stepper(pack(p), grid_step(p.Tm), 0.0, y0).advance(1e-4, harmonic_torques(p))  # advance
+    c_step()  # the front end's C step
 
 
 def _dispatcher(module: str, name: str):  # a numba dispatcher of this package
@@ -72,6 +76,10 @@ def cache_stats() -> dict[str, int]:
             if isinstance(f, CPUDispatcher) and f.__module__ == name:  # each kernel once, where defined
                 hits += sum(f.stats.cache_hits.values())
                 misses += sum(f.stats.cache_misses.values())
+    native = sys.modules.get(f"{__package__}.{NATIVE[0]}")
+    if native is not None and native._compiled is not None:  # the cfunc: loaded once, or compiled
+        hits += native._compiled.cache_hits
+        misses += 1 - native._compiled.cache_hits
     return {"hits": hits, "misses": misses}
 
 
@@ -90,10 +98,18 @@ def missing_kernels(entry_points: Sequence[tuple[str, str]] = FMU_ENTRY_POINTS,
     missing = []
     for module, name in entry_points:
         disp = _dispatcher(module, name)
-        if loaded_counts and disp.overloads:
-            continue
+        if (module, name) == NATIVE:  # a cfunc, made on first use: its cache, without compiling it
+            from numba.core.caching import FunctionCache
+
+            if loaded_counts and sys.modules[disp.__module__]._compiled is not None:
+                continue
+            cache = FunctionCache(disp)
+        else:
+            if loaded_counts and disp.overloads:
+                continue
+            cache = disp._cache
         try:  # numba's own index: {} when stale (source, numba version)
-            index = disp._cache._cache_file._load_index()
+            index = cache._cache_file._load_index()
         except Exception:
             index = {}
         if not any(key[1] == magic for key in index):

@@ -33,8 +33,12 @@ def unpacked(fmu_path: Path) -> tuple[str, object]:
 class Host(FMUHost):
     """One FMU instance: ``Host(fmu).init(km=4e8)``, ``.step(h)``, ``.get([...])``."""
 
-    def __init__(self, fmu_path: Path, name: str = "gearbox", logging_on: bool = True) -> None:
-        super().__init__(fmu_path, name, logging_on=logging_on, unpacked=unpacked(Path(fmu_path)))
+    def __init__(self, fmu_path: Path, name: str = "gearbox", logging_on: bool = True,
+                 folder: str | None = None) -> None:
+        """``folder``: an unzip folder of this FMU of its own (default: one per process)."""
+        md = unpacked(Path(fmu_path))
+        super().__init__(fmu_path, name, logging_on=logging_on,
+                         unpacked=md if folder is None else (folder, md[1]))
         self.t = 0.0
 
     def get(self, names: list[str] | tuple[str, ...] = REAL_OUTPUTS) -> np.ndarray:
