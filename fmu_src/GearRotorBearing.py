@@ -238,8 +238,6 @@ class GearRotorBearing(Fmi2Slave):
             except Exception:  # reported at exit_initialization_mode
                 self._set_outputs(lib.initial_outputs())
 
-    # The accessors serve every value reference themselves (the C front end has checked it is one
-    # of this type and may be set): the shared variables hold no reference to an instance.
     def _bind_native(self):
         """Hand the front end the C step and the stepper's arrays (again if they changed): the
         next steps run there until any other call (fmu_src/fmi2_frontend.c, native stepping)."""
@@ -263,6 +261,8 @@ class GearRotorBearing(Fmi2Slave):
             _BINDERS[self._resources] = None
             self.log(f"native stepping off: {type(exc).__name__}: {exc}", Fmi2Status.warning)
 
+    # The accessors serve every value reference themselves (the C front end has checked it is one
+    # of this type and may be set): the shared variables hold no reference to an instance.
     def get_real(self, vrs):
         if self._in_init:
             self._preview()
