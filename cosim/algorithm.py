@@ -312,8 +312,10 @@ class Loop:
             raise CosimError(c.name, t0, f"{type(exc).__name__}: {exc}") from exc
 
         def table(out: dict, tt: np.ndarray) -> np.ndarray:
-            cols = [np.broadcast_to(np.asarray(out[v], float), tt.shape) for v in s.outs]
-            return np.column_stack(cols) if cols else np.empty((tt.size, 0))
+            T = np.empty((tt.size, len(s.outs)))
+            for j, v in enumerate(s.outs):
+                T[:, j] = out[v]  # (a constant output broadcast down its column)
+            return T
 
         s.tab_y = table(ok, tk)
         s.tab_m = table(om, tm) if om is not None else np.empty((tm.size, 0))
