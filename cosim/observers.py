@@ -33,7 +33,6 @@ class Recorder:
 
     def prepare(self, loop: Loop) -> None:
         self._idx = np.array([loop.index(cn, vn) for cn, vn in self.variables], dtype=np.intp)
-        self._Z = loop.Z
         self._take = loop.Z.take  # (the bound method: numpy's np.take wrapper costs as much again)
         self.data = np.empty((loop.n + 1, len(self.variables)))
 
@@ -41,7 +40,7 @@ class Recorder:
         self._take(self._idx, out=self.data[k])
 
     def finished(self) -> None:
-        self._Z = self._take = None
+        self._take = None
 
     def columns(self) -> dict[str, np.ndarray]:
         """{"comp.var": values at t_0..t_N}."""

@@ -421,7 +421,7 @@ class FMURunner:
         tP = (n_tr + 1 + np.arange(len(P))) * T
         w = {n: ds[f"gearbox.{n}"][i_w:-1].copy() for n in WINDOW_VARS}
         t = ds["time"][i_w:-1].copy()
-        y_start = _columns(ds, STATE_NAMES, 0)  # read back from the FMU at t = 0
+        y_start = _columns(ds, STATE_NAMES, slice(0, 1))[0]  # read back from the FMU at t = 0
         Yw = _columns(ds, STATE_NAMES, slice(i_w, -1))
         ext = _columns(ds, EXTREMES, slice(iP[0] + 1, None))  # the steps after the first Poincaré instant
         return PointResult(
@@ -436,10 +436,8 @@ class FMURunner:
 
 
 def _columns(ds: dict[str, np.ndarray], names, rows) -> np.ndarray:
-    """The recorded ``names`` at ``rows``, one column each (a slice or an index array), or one
-    row (an index) as a vector."""
-    cols = [ds[f"gearbox.{n}"][rows] for n in names]
-    return np.array(cols) if isinstance(rows, int) else np.column_stack(cols)
+    """The recorded ``names`` at ``rows`` (a slice or an index array), one column each."""
+    return np.column_stack([ds[f"gearbox.{n}"][rows] for n in names])
 
 
 def classify(r: PointResult, st: Settings) -> dict:
