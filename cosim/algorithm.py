@@ -23,7 +23,9 @@ the host's bound calls (:mod:`cosim.fmu_host`), so a step allocates nothing. Sou
 connected inputs are evaluated once, vectorised, on the whole time grid (and its midpoints);
 an FMU whose inputs all come from constant tabled outputs gets them once, at the first step.
 The per-component state of the loop is a :class:`Slot`; observers (:mod:`cosim.observers`) see
-``Z`` after the initialisation and after every step.
+``Z`` after the initialisation and after every step. When one FMU steps with inputs set once and
+the only observer records, the steps after the first run in compiled code
+(:mod:`cosim.fast_steps`): the same FMI calls, without the Python between them.
 """
 
 from __future__ import annotations
@@ -37,7 +39,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from .components import Component
+from .fast_steps import DO_STEP, GET_REAL, run_steps
 from .fmu_host import CosimError
+from .observers import Recorder
 
 ORDERS = ("gauss-seidel", "jacobi")
 INPUT_MODES = ("midpoint", "hold")
@@ -142,6 +146,7 @@ class Slot:
     nbuf: Any = None
     write_u: Any = None  # FMU: fmi2SetReal of ins from Z[u]
     step: Any = None  # FMU: fmi2DoStep(t, H, 1)
+    compiled: Any = None  # FMU: the arguments of fast_steps.run_steps but the range and the record
 
 
 class Loop:
@@ -214,6 +219,9 @@ class Loop:
                 s.write_u = h.real_writer(s.ins, base + 8 * s.u.start)
                 s.read_n, s.nbuf = h.integer_reader(s.ints)
                 s.step = h.stepper()
+                fns, inst = h.compiled_calls()
+                s.compiled = (fns, inst, h.value_references(s.outs), base + 8 * s.y.start,
+                              h.value_references(s.ints), s.n.start)
 
     def _plans(self) -> None:
         """Gather plans: where each connected input takes its value from, with which weights."""
@@ -374,6 +382,29 @@ class Loop:
                 self._gather(s.plan0)
         self.P[:] = self.Z
 
+    def _compiled(self, steppers: list[Slot], observers: Sequence[Observer], moving: bool,
+                  keep_P: bool) -> tuple[Slot, Recorder] | None:
+        """(the FMU, the recorder) when steps 1 .. n − 1 can run in compiled code
+        (:mod:`cosim.fast_steps`): one FMU steps, its inputs are set once (or it has none), no
+        tabled value moves, nothing extrapolates and the only observer is a :class:`Recorder`."""
+        if self.n < 2 or len(steppers) != 1 or len(observers) != 1 or keep_P or moving:
+            return None
+        s, rec = steppers[0], observers[0]
+        if not s.fmu or (s.ins and not s.static_in) or type(rec) is not Recorder:
+            return None
+        return s, rec
+
+    def _run_compiled(self, s: Slot, rec: Recorder) -> None:
+        fns, inst, vr, z_out, vri, z_int = s.compiled
+        idx, data = rec.target()
+        k, call, st = run_steps(fns, inst, self.times, self.Hs, 1, vr, z_out, vri, self.Z, z_int, idx, data)
+        if call < 0:
+            return
+        host, t = s.comp.host, float(self.times[k])
+        if call == DO_STEP:
+            host.check(st, f"fmi2DoStep(t={t:.9g} s, H={float(self.Hs[k]):.9g} s)", t)
+        host.check(st, "fmi2GetReal" if call == GET_REAL else "fmi2GetInteger", float(self.times[k + 1]))
+
     # -------------------------------------------------------------------- loop
     def run(self, observers: Sequence[Observer] = ()) -> dict[str, float]:
         """Initialise, take every step; the observers see each communication point. Returns
@@ -404,10 +435,18 @@ class Loop:
         if not moving and TM is not None:
             Z[tm] = TM[0]
         keep_P = any(wb for s in steppers for *_, wb in s.plan) or any(s.extrapolate for s in steppers)
+        fast = self._compiled(steppers, observers, moving, keep_P)
         fmu_time = io_time = 0.0
         changed = False  # the weights hold the ratio of a real step change (not a float's spacing)
         wall0 = perf()
         for k in range(n):
+            if k == 1 and fast is not None:  # the rest in compiled code: the same FMI calls
+                a = perf()
+                try:
+                    self._run_compiled(*fast)
+                finally:
+                    fmu_time += perf() - a
+                break
             t, H = times[k], Hs[k]
             if keep_P and k and (H != Hs[k - 1] or changed):  # a new step size: the extrapolations follow
                 ratio = H / Hs[k - 1]
@@ -466,6 +505,7 @@ class Loop:
             "fmu_doStep_s": fmu_time,
             "fmu_io_s": io_time,
             "steps": n,
+            "compiled_steps": n - 1 if fast is not None else 0,  # (their FMI calls: in fmu_doStep_s)
             "master_us_per_step": (wall - fmu_time - io_time) / n * 1e6,
             "fmu_doStep_us_per_step": fmu_time / n * 1e6,
             "fmu_io_us_per_step": io_time / n * 1e6,

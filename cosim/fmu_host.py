@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 _LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
@@ -134,6 +136,7 @@ class FMUHost:
             raise
         self._raw = self.fmu._functions  # fmpy internal: the bare ctypes functions (see the module doc)
         self._inst = self.fmu.component
+        self._compiled: Any = None
         self.initialised = False
         self._terminated = self._freed = False
 
@@ -275,6 +278,19 @@ class FMUHost:
     def stepper(self) -> Callable[[float, float, int], int]:
         """fmi2DoStep bound to this instance: ``step(t, h, 1)`` returns the status."""
         return functools.partial(self._raw["fmi2DoStep"], self._inst)
+
+    def compiled_calls(self) -> tuple[tuple[Any, Any, Any], int]:
+        """fmi2DoStep, fmi2GetReal and fmi2GetInteger as functions compiled code calls
+        (:func:`cosim.fast_steps.run_steps`), and the instance's address."""
+        if self._compiled is None:
+            from .fast_steps import functions
+
+            self._compiled = functions(self._raw), ctypes.cast(self._inst, ctypes.c_void_p).value
+        return self._compiled
+
+    def value_references(self, names: Sequence[str]) -> np.ndarray:
+        """The value references of ``names`` (uint32)."""
+        return np.array([self.var(k).vr for k in names], dtype=np.uint32)
 
     def _bound(self, fn: str, names: Sequence[str], buf: Any) -> Callable[[], int]:
         vr = (ctypes.c_uint * max(1, len(names)))(*[self.var(k).vr for k in names])

@@ -39,6 +39,10 @@ class Recorder:
     def step_complete(self, k: int) -> None:
         self._take(self._idx, out=self.data[k])
 
+    def target(self) -> tuple[np.ndarray, np.ndarray]:
+        """(indices into the loop's Z, the record): row k holds Z[indices] at t_k."""
+        return self._idx, self.data
+
     def finished(self) -> None:
         self._take = None
 

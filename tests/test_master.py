@@ -113,6 +113,51 @@ def test_fmu_failure_names_component_time_and_message(fmu_path):
     assert "diverged" in e.message  # the FMU's own logged message
 
 
+def whole_master(fmu_path, Tm=400.0, step=1e-4) -> Master:
+    """The gearbox with constant inputs: the torque sources hand it their whole signals."""
+    m = Master(step=step)
+    m.add_fmu("gearbox", fmu_path, params={"omega1": W1, "Tdr": 300.0})
+    m.add_source("drive", HarmonicTorque(Tm=Tm, Tr=300.0, omega=W1))
+    m.add_source("load", HarmonicTorque(Tm=400.0, Tr=0.0, omega=W1))
+    connect_torque(m, "drive.T", "gearbox.Td")
+    connect_torque(m, "load.T", "gearbox.Tg")
+    m.record("gearbox", ["delta", "Fm", "x1", "theta_1", "delta_max", "contact"])
+    return m
+
+
+def test_compiled_steps_record_what_the_python_loop_records(fmu_path):
+    """With constant inputs and only the recorder watching, steps 1.. run in compiled code
+    (cosim.fast_steps); a second observer (the progress bar's check) keeps them in Python."""
+    schedule = [(0.01, 1e-3), (0.03, 1e-4)]
+    with whole_master(fmu_path) as m:
+        fast = m.run(0.03, progress=False, schedule=schedule)
+        assert m.last_loop_stats["compiled_steps"] == m.last_loop_stats["steps"] - 1 == 209
+        slow = m.run(0.03, progress=None, schedule=schedule)
+        assert m.last_loop_stats["compiled_steps"] == 0
+    assert set(fast.data_vars) == set(slow.data_vars)
+    for v in fast.data_vars:
+        assert fast[v].dtype == slow[v].dtype
+        assert np.array_equal(fast[v].values, slow[v].values), v
+    assert np.ptp(fast["gearbox.delta"].values) > 0 and fast["gearbox.contact"].values.any()
+    with harmonic_master(fmu_path) as m:  # tabled inputs that move: the Python loop
+        m.record("gearbox", ["delta"])
+        m.run(0.002, progress=False)
+        assert m.last_loop_stats["compiled_steps"] == 0
+
+
+def test_compiled_steps_fail_as_the_python_loop_fails(fmu_path):
+    errors = []
+    for progress in (False, None):
+        with whole_master(fmu_path, Tm=1e6) as m:  # absurd torque: diverges after a few steps
+            with pytest.raises(CosimError) as err:
+                m.run(0.05, progress=progress)
+        errors.append(err.value)
+    fast, slow = errors
+    assert "fmi2DoStep" in str(fast) and "Discard" in str(fast) and "diverged" in fast.message
+    assert 0.0 < fast.t < 0.05  # a step after the first: in compiled code
+    assert (str(fast), fast.t, fast.component) == (str(slow), slow.t, slow.component)
+
+
 # ------------------------------------------------------------------------ results
 def test_dataset_names_units_attrs_and_netcdf_roundtrip(fmu_path, tmp_path):
     with harmonic_master(fmu_path) as m:
