@@ -328,24 +328,31 @@ class Loop:
         s.tab_y = table(ok, tk)
         s.tab_m = table(om, tm) if om is not None else np.empty((tm.size, 0))
 
-    def _static_inputs(self, s: Slot, TY: np.ndarray | None, TM: np.ndarray | None) -> bool:
+    def _static_inputs(self, s: Slot, still: np.ndarray | None) -> bool:
         """True when every input of ``s`` comes from a tabled source output that is the same at
         every communication point and midpoint of the run (FMI inputs keep their values).
 
-        The tabled outputs' grid block (``ty``, rows of TY) and midpoint block (``tm``, rows of
-        TM, midpoint mode only) have the same column order."""
-        if not s.ins:
+        ``still``: per column of the tabled outputs (the grid block ``ty`` and the midpoint block
+        ``tm`` have the same column order), whether it keeps its first value (:meth:`_still`)."""
+        if not s.ins or still is None:
             return False
-        tables = [T for T in (TY, TM) if T is not None]
         for _uj, yi, _wa, _wb in s.plan:
             block = next((b for b in (self.ty, self.tm) if b.start <= yi < b.stop), None)
-            if block is None:
-                return False
-            j = yi - block.start
-            v = tables[0][0, j]
-            if not all(np.all(T[:, j] == v) for T in tables):
+            if block is None or not still[yi - block.start]:
                 return False
         return True
+
+    @staticmethod
+    def _still(TY: np.ndarray | None, TM: np.ndarray | None) -> np.ndarray | None:
+        """For :meth:`_static_inputs`: per column, whether TY and TM (when given) equal TY's first
+        row throughout."""
+        if TY is None:
+            return None
+        v = TY[0]
+        still = np.all(TY == v, axis=0)
+        if TM is not None:
+            still &= np.all(TM == v, axis=0)
+        return still
 
     def _gather(self, plan: list[Gather]) -> None:
         Z, P = self.Z, self.P
@@ -427,8 +434,9 @@ class Loop:
         ty, tm = self.ty, self.tm
         steppers = [s for s in seq if not s.tabled]
         plans = [s.plan for s in steppers]
+        still = self._still(TY, TM)
         for s in steppers:  # inputs fed only by constant tabled outputs: set once, at the first step
-            s.static_in = s.fmu and not zero_first and self._static_inputs(s, TY, TM)
+            s.static_in = s.fmu and not zero_first and self._static_inputs(s, still)
         # tabled sources whose outputs never change (e.g. a harmonic torque handed over whole): Z
         # holds them from the start; P (the values before a step) only feeds extrapolating inputs
         moving = not all(T is None or bool((T == T[0]).all()) for T in (TY, TM))

@@ -17,52 +17,56 @@ import ctypes
 from typing import Any
 
 import numpy as np
+from llvmlite import ir
 from numba import njit, types
-
-#: fmi2DoStep(c, t, H, noSetFMUStatePriorToCurrentPoint)
-_STEP = types.int32(types.uintp, types.float64, types.float64, types.int32)
-#: fmi2GetReal / fmi2GetInteger(c, vr, nvr, value)
-_GET = types.int32(types.uintp, types.uintp, types.uintp, types.uintp)
+from numba.core.extending import intrinsic
 
 #: which call failed (the second value :func:`run_steps` returns)
 DO_STEP, GET_REAL, GET_INTEGER = 0, 1, 2
 
 
-class Function(types.WrapperAddressProtocol):
-    """A C function at ``address`` with the numba signature ``sig`` (callable from numba code)."""
+@intrinsic
+def _do_step(typingctx, fn, inst, t, H, flag):
+    """fmi2DoStep at address ``fn``: (c, t, H, noSetFMUStatePriorToCurrentPoint) -> status."""
+    def codegen(context, builder, sig, args):
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        fnty = ir.FunctionType(i32, [i64, ir.DoubleType(), ir.DoubleType(), i32])
+        return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), args[1:])
 
-    def __init__(self, address: int, sig: Any) -> None:
-        self.address, self.sig = int(address), sig
-
-    def __wrapper_address__(self) -> int:
-        return self.address
-
-    def signature(self) -> Any:
-        return self.sig
+    return types.int32(types.uint64, types.uint64, types.float64, types.float64, types.int32), codegen
 
 
-def functions(raw: dict[str, Any]) -> tuple[Function, Function, Function]:
-    """fmi2DoStep, fmi2GetReal and fmi2GetInteger of an FMU's bare ctypes functions ``raw``."""
-    def at(name: str) -> int:
-        return ctypes.cast(raw[name], ctypes.c_void_p).value
+@intrinsic
+def _get(typingctx, fn, inst, vr, nvr, value):
+    """fmi2GetReal or fmi2GetInteger at address ``fn``: (c, vr, nvr, value) -> status."""
+    def codegen(context, builder, sig, args):
+        i64 = ir.IntType(64)
+        fnty = ir.FunctionType(ir.IntType(32), [i64, i64, i64, i64])
+        return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), args[1:])
 
-    return (Function(at("fmi2DoStep"), _STEP), Function(at("fmi2GetReal"), _GET),
-            Function(at("fmi2GetInteger"), _GET))
+    return types.int32(types.uint64, types.uint64, types.uint64, types.uint64, types.uint64), codegen
+
+
+def functions(raw: dict[str, Any]) -> np.ndarray:
+    """The addresses of fmi2DoStep, fmi2GetReal and fmi2GetInteger among an FMU's bare ctypes
+    functions ``raw`` (uint64)."""
+    return np.array([ctypes.cast(raw[n], ctypes.c_void_p).value
+                     for n in ("fmi2DoStep", "fmi2GetReal", "fmi2GetInteger")], dtype=np.uint64)
 
 
 @njit(cache=True)
-def _run(step, get_real, get_int, inst, times, Hs, k0, vr, nvr, z_out, vri, ni, nbuf, Z, z_int, idx,
-         data):
+def _run(fns, inst, times, Hs, k0, vr, nvr, z_out, vri, ni, nbuf, Z, z_int, idx, data):
+    step, get_real, get_int = fns[0], fns[1], fns[2]
     for k in range(k0, len(Hs)):
-        st = step(inst, times[k], Hs[k], np.int32(1))
+        st = _do_step(step, inst, times[k], Hs[k], np.int32(1))
         if st > 1:
             return k, DO_STEP, st
         if nvr:
-            st = get_real(inst, vr, nvr, z_out)
+            st = _get(get_real, inst, vr, nvr, z_out)
             if st > 1:
                 return k, GET_REAL, st
         if ni:
-            st = get_int(inst, vri, ni, nbuf.ctypes.data)
+            st = _get(get_int, inst, vri, ni, np.uint64(nbuf.ctypes.data))
             if st > 1:
                 return k, GET_INTEGER, st
             for j in range(len(nbuf)):
@@ -73,24 +77,24 @@ def _run(step, get_real, get_int, inst, times, Hs, k0, vr, nvr, z_out, vri, ni, 
     return len(Hs), -1, 0
 
 
-def run_steps(fns: tuple[Function, Function, Function], inst: int, times: np.ndarray, Hs: np.ndarray,
-              k0: int, vr: np.ndarray, z_out: int, vri: np.ndarray, Z: np.ndarray, z_int: int,
-              idx: np.ndarray, data: np.ndarray) -> tuple[int, int, int]:
+def run_steps(fns: np.ndarray, inst: int, times: np.ndarray, Hs: np.ndarray, k0: int, vr: np.ndarray,
+              z_out: int, vri: np.ndarray, Z: np.ndarray, z_int: int, idx: np.ndarray,
+              data: np.ndarray) -> tuple[int, int, int]:
     """Steps k0 .. len(Hs) − 1: fmi2DoStep(times[k], Hs[k]); fmi2GetReal of the value
-    references ``vr`` into the doubles at address ``z_out`` (in ``Z``); fmi2GetInteger of ``vri``,
-    copied to Z[z_int:]; then the record's row data[k + 1] = Z[idx].
+    references ``vr`` (uint32) into the doubles at address ``z_out`` (in ``Z``); fmi2GetInteger of
+    ``vri``, copied to Z[z_int:]; then the record's row data[k + 1] = Z[idx]. ``fns``:
+    :func:`functions` of the FMU, ``inst`` its instance's address.
 
     Returns (k, call, status): the step and the call (:data:`DO_STEP`, :data:`GET_REAL`,
     :data:`GET_INTEGER`) that returned a status above Warning, or (len(Hs), −1, 0).
     """
-    vr = np.ascontiguousarray(vr, np.uint32)
-    vri = np.ascontiguousarray(vri, np.uint32)
+    if vr.dtype != np.uint32 or vri.dtype != np.uint32:
+        raise TypeError("value references must be uint32")
     nbuf = np.zeros(max(1, len(vri)), np.int32)
-    step, get_real, get_int = fns
-    u = np.uintp
-    k, call, st = _run(step, get_real, get_int, u(inst), times, Hs, k0, u(vr.ctypes.data), u(len(vr)),
-                       u(z_out), u(vri.ctypes.data), u(len(vri)), nbuf, Z, z_int, idx, data)
+    u = np.uint64
+    k, call, st = _run(fns, u(inst), times, Hs, k0, u(vr.ctypes.data), u(len(vr)), u(z_out),
+                       u(vri.ctypes.data), u(len(vri)), nbuf, Z, z_int, idx, data)
     return int(k), int(call), int(st)
 
 
-__all__ = ["DO_STEP", "GET_INTEGER", "GET_REAL", "Function", "functions", "run_steps"]
+__all__ = ["DO_STEP", "GET_INTEGER", "GET_REAL", "functions", "run_steps"]

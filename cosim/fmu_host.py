@@ -279,8 +279,8 @@ class FMUHost:
         """fmi2DoStep bound to this instance: ``step(t, h, 1)`` returns the status."""
         return functools.partial(self._raw["fmi2DoStep"], self._inst)
 
-    def compiled_calls(self) -> tuple[tuple[Any, Any, Any], int]:
-        """fmi2DoStep, fmi2GetReal and fmi2GetInteger as functions compiled code calls
+    def compiled_calls(self) -> tuple[np.ndarray, int]:
+        """The addresses of fmi2DoStep, fmi2GetReal and fmi2GetInteger, which compiled code calls
         (:func:`cosim.fast_steps.run_steps`), and the instance's address."""
         if self._compiled is None:
             from .fast_steps import functions

@@ -55,6 +55,7 @@ coordinates follow on the true flow, during the record and the next point's tran
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -111,6 +112,14 @@ def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
     return None
 
 
+@functools.lru_cache(maxsize=4)
+def _rigid_split(p: Parameters):  # noqa: ANN202 (a cosim.shooting.RigidSplit)
+    """The split into free coordinates and the free rotation at ``p`` (one per point's blocks)."""
+    from .shooting import RigidSplit
+
+    return RigidSplit(p)
+
+
 def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, int] | None:
     """The extrapolated fixed point of the Poincaré states ``Y`` (rows: full 16-states one period
     apart) and its stride n, or None when no stride gives a contracting, well-fitted map whose
@@ -118,9 +127,8 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
     observable): a jump corrects a small residual transient, it does not move to another orbit."""
     from .analysis.extrapolate import extrapolate
     from .analysis.gearbox import observables
-    from .shooting import RigidSplit
 
-    split = RigidSplit(p)
+    split = _rigid_split(p)
     Z = Y @ split.L.T  # 14 free coordinates, then ψ, ψ̇
     for n in STRIDES:
         sub = Z[(len(Z) - 1) % n :: n][2 if n == 1 else 0 :]  # stride 1: the first 2 carry fast modes

@@ -7,6 +7,7 @@ SIAM J. Appl. Dyn. Syst. 8 (2009) 129-145 ("On the implementation of the 0-1 tes
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -119,6 +120,21 @@ class ZeroOne:
     n_cut: int
 
 
+@functools.lru_cache(maxsize=8)
+def _zero_one_terms(N: int, n_c: int, c_range: tuple[float, float], n_cut: int,
+                    seed: int) -> tuple[np.ndarray, ...]:
+    """The 0-1 test's terms that depend on the series' length only (the same for every series
+    of N samples): c, cos(jc), sin(jc), 1 − cos(nc) and (1 − cos c) as a column (read-only)."""
+    c = np.random.default_rng(seed).uniform(*c_range, n_c)
+    j = np.arange(1, N + 1)
+    n = np.arange(1, n_cut + 1)
+    jc = np.outer(c, j)
+    out = (c, np.cos(jc), np.sin(jc), 1 - np.cos(np.outer(c, n)), (1 - np.cos(c))[:, None])
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def zero_one_test(phi: np.ndarray, n_c: int = 100,
                   c_range: tuple[float, float] = (math.pi / 5, 4 * math.pi / 5),
                   n_cut: int | None = None, seed: int = 0) -> ZeroOne:
@@ -136,20 +152,20 @@ def zero_one_test(phi: np.ndarray, n_c: int = 100,
     if not np.all(np.isfinite(phi)):
         raise ValueError("phi must be finite")
     n_cut = N // 10 if n_cut is None else int(n_cut)
-    c = np.random.default_rng(seed).uniform(*c_range, n_c)
-    j = np.arange(1, N + 1)
+    terms = _zero_one_terms(N, n_c, (float(c_range[0]), float(c_range[1])), n_cut, seed)
+    c, cos_jc, sin_jc, one_cos_nc, one_cos_c = terms
     n = np.arange(1, n_cut + 1)
     Ephi = phi.mean()
     # all c at once: rows of P, Q are p_c, q_c
-    P = np.cumsum(phi * np.cos(np.outer(c, j)), axis=1)
-    Q = np.cumsum(phi * np.sin(np.outer(c, j)), axis=1)
+    P = np.cumsum(phi * cos_jc, axis=1)
+    Q = np.cumsum(phi * sin_jc, axis=1)
     M = np.empty((n_c, n_cut))
     for k in n:
         M[:, k - 1] = np.mean((P[:, k:] - P[:, :-k]) ** 2 + (Q[:, k:] - Q[:, :-k]) ** 2, axis=1)
-    D = M - Ephi**2 * (1 - np.cos(np.outer(c, n))) / (1 - np.cos(c))[:, None]
+    D = M - Ephi**2 * one_cos_nc / one_cos_c
     Dc = D - D.mean(axis=1, keepdims=True)
     nc = n - n.mean()
     sd = np.sqrt(np.sum(Dc**2, axis=1))
     with np.errstate(invalid="ignore", divide="ignore"):
         Kc = np.where(sd > 0, (Dc @ nc) / (sd * np.sqrt(np.sum(nc**2))), 0.0)
-    return ZeroOne(float(np.median(Kc)), Kc, c, n_cut)
+    return ZeroOne(float(np.median(Kc)), Kc, c.copy(), n_cut)

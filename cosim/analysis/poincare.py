@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .section import poincare_section
 
@@ -51,6 +52,64 @@ def _clusters(Z: np.ndarray, per_coord: bool, cap: int) -> list[np.ndarray]:
     return centres
 
 
+@njit(cache=True)
+def _max_abs(Z, i, C, j):
+    """max over coordinates of |Z[i] − C[j]|."""
+    m = 0.0
+    for q in range(Z.shape[1]):
+        d = abs(Z[i, q] - C[j, q])
+        if d > m:
+            m = d
+    return m
+
+
+@njit(cache=True)
+def _period_per_coord(Z, n_max):
+    """:func:`poincare_period`'s search with per-coordinate tolerances (points in tolerance
+    units, compared by their largest coordinate difference): (n or −1, number of clusters).
+    The same decisions as :func:`_clusters` and the loop over n (integer logic, exact maxima)."""
+    N = Z.shape[0]
+    C = np.empty((min(N, n_max + 1), Z.shape[1]))
+    nc = 0
+    for i in range(N):  # greedy centres
+        new = nc == 0
+        if not new:
+            best = _max_abs(Z, i, C, 0)
+            for j in range(1, nc):
+                best = min(best, _max_abs(Z, i, C, j))
+            new = best > 1.0
+        if new:
+            C[nc] = Z[i]
+            nc += 1
+            if nc > n_max:
+                break
+    for n in range(1, n_max + 1):
+        if N < 3 * n:
+            break
+        m = 0.0
+        for i in range(N - n):
+            m = max(m, _max_abs(Z, i + n, Z, i))
+        if m <= 1.0:
+            if nc == n:
+                lab = np.empty(N, np.int64)
+                for i in range(N):  # the first centre at the least distance
+                    best, arg = _max_abs(Z, i, C, 0), 0
+                    for j in range(1, nc):
+                        d = _max_abs(Z, i, C, j)
+                        if d < best:
+                            best, arg = d, j
+                    lab[i] = arg
+                for i in range(N - n):
+                    if lab[i + n] != lab[i]:
+                        return -1, nc
+                seen = np.zeros(nc, np.bool_)
+                for i in range(n):
+                    seen[lab[i]] = True
+                return (n if seen.sum() == n else -1), nc
+            return -1, nc
+    return -1, nc
+
+
 def poincare_period(P: np.ndarray, tol: float = 1e-2, n_max: int = 32, size: float | None = None,
                     atol: float = 0.0, tail: float = 0.5) -> PoincarePeriod:
     """Period n of a Poincaré series P (N or N×d points, transient removed).
@@ -85,18 +144,22 @@ def poincare_period(P: np.ndarray, tol: float = 1e-2, n_max: int = 32, size: flo
     if not 0 < tail <= 1:
         raise ValueError("tail must be in (0, 1]")
     Z = P[len(P) - max(int(round(tail * len(P))), 6):] / tol_abs
-    centres = _clusters(Z, per_coord, n_max)
-    nc = len(centres)
-    n_found = None
-    for n in range(1, n_max + 1):
-        if len(Z) < 3 * n:
-            break
-        if np.max(_dist(Z[n:], Z[:-n], per_coord)) <= 1.0:
-            if nc == n:
-                lab = np.argmin(_dist(Z[:, None, :], np.asarray(centres)[None, :, :], per_coord), axis=1)
-                if np.all(lab[n:] == lab[:-n]) and len(set(lab[:n].tolist())) == n:
-                    n_found = n
-            break
+    if per_coord:  # (compiled: the same decisions)
+        n_per, nc = _period_per_coord(Z, n_max)
+        n_found, nc = (None if n_per < 0 else int(n_per)), int(nc)
+    else:
+        centres = _clusters(Z, per_coord, n_max)
+        nc = len(centres)
+        n_found = None
+        for n in range(1, n_max + 1):
+            if len(Z) < 3 * n:
+                break
+            if np.max(_dist(Z[n:], Z[:-n], per_coord)) <= 1.0:
+                if nc == n:
+                    lab = np.argmin(_dist(Z[:, None, :], np.asarray(centres)[None, :, :], per_coord), axis=1)
+                    if np.all(lab[n:] == lab[:-n]) and len(set(lab[:n].tolist())) == n:
+                        n_found = n
+                break
     q = max(len(P) // 4, 1)
     sd = P.std(axis=0)
     dm = np.abs(P[:q].mean(axis=0) - P[-q:].mean(axis=0))
