@@ -125,7 +125,7 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
     apart) and its stride n, or None when no stride gives a contracting, well-fitted map whose
     fixed point lies within ``MAX_JUMP`` × the attractor ``size`` of the last iterate (per
     observable): a jump corrects a small residual transient, it does not move to another orbit."""
-    from .analysis.extrapolate import extrapolate
+    from .analysis.extrapolate import fit
     from .analysis.gearbox import observables
 
     split = _rigid_split(p)
@@ -135,10 +135,11 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
         if len(sub) < 6:
             break
         try:
-            e = extrapolate(sub[:, :14], rcond=1e-8)
+            f = fit(sub[:, :14], rcond=1e-8)
+            e = f.fixed_point() if f.contracting() and f.residual <= FIT_RESIDUAL else None
         except (ValueError, np.linalg.LinAlgError):
             continue
-        if e.contracting() and e.residual <= FIT_RESIDUAL:
+        if e is not None:  # (the fixed point only of a fit that would be taken)
             z = Z[-1].copy()
             z[:14] = e.x
             y = split.y(z)

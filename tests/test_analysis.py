@@ -341,7 +341,7 @@ def test_lle_on_a_recorded_reference_equals_the_two_trajectory_estimate():
 def test_extrapolation_finds_the_fixed_point_of_a_slow_linear_map_and_its_multipliers():
     """x ↦ A x + c with multipliers 0.99 e^{±0.3i}, 0.97 and fast ones: a few iterates give the
     fixed point to round-off where the iterates themselves are still far from it."""
-    from cosim.analysis.extrapolate import extrapolate
+    from cosim.analysis.extrapolate import extrapolate, fit
 
     rng = np.random.default_rng(1)
     Q = np.linalg.qr(rng.standard_normal((6, 6)))[0]
@@ -365,5 +365,11 @@ def test_extrapolation_finds_the_fixed_point_of_a_slow_linear_map_and_its_multip
     for _ in range(12):
         grow = np.vstack([grow, 1.05 * grow[-1] + 1.0 + 0.1 * np.arange(6)])
     assert not extrapolate(grow).contracting()
+    f = fit(X, rcond=1e-12)  # the fit alone, its fixed point on demand: the same numbers
+    assert np.array_equal(f.multipliers, e.multipliers) and f.residual == e.residual
+    assert np.array_equal(f.fixed_point().x, e.x)
+    assert not fit(grow).contracting()
+    still = np.tile(x_star, (6, 1))  # already at the fixed point
+    assert np.array_equal(fit(still).fixed_point().x, x_star) and fit(still).contracting()
     with pytest.raises(ValueError, match="at least 4"):
         extrapolate(X[:3])

@@ -12,7 +12,8 @@ differences; the reduced-rank relative of minimal polynomial extrapolation, Sidi
 u_{m−1} = (A − I)(x_{m−1} − x*)), exact for a linear map whose differences span at most
 ``rank`` dimensions. The eigenvalues of A_r estimate the sequence's multipliers: it is a
 contraction (a stable fixed point, not an unstable one) only if they all lie inside the unit
-circle.
+circle. :func:`fit` gives the fitted map and its multipliers alone, for a caller that takes
+the fixed point only of a contracting, well-fitted map (:meth:`LinearFit.fixed_point`).
 """
 
 from __future__ import annotations
@@ -22,14 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
-class Extrapolation:
-    """An extrapolated fixed point and the estimated multipliers of the sequence."""
-
-    x: np.ndarray  # the estimate of the fixed point
-    multipliers: np.ndarray  # eigenvalues of the fitted map (|·| descending)
-    residual: float  # ‖a_{k+1} − A_r a_k‖ over ‖a_{k+1}‖ (rms over the pairs): how linear it is
-    rank: int
+class _Multipliers:
+    multipliers: np.ndarray
 
     @property
     def radius(self) -> float:
@@ -40,13 +35,44 @@ class Extrapolation:
         return bool(self.radius < bound)
 
 
-def extrapolate(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> Extrapolation:
-    """Fixed point of the iterates ``X`` (rows x_0 ... x_m) from the linear map fitted to them.
+@dataclass(frozen=True)
+class Extrapolation(_Multipliers):
+    """An extrapolated fixed point and the estimated multipliers of the sequence."""
 
-    ``rank``: dimension of the fitted map (default: the differences' singular values above
-    ``rcond`` × the largest, at most m − 2 so that the fit is overdetermined). ValueError for
-    fewer than 4 iterates, non-finite values or a multiplier at 1 (no fixed point).
-    """
+    x: np.ndarray  # the estimate of the fixed point
+    multipliers: np.ndarray  # eigenvalues of the fitted map (|·| descending)
+    residual: float  # ‖a_{k+1} − A_r a_k‖ over ‖a_{k+1}‖ (rms over the pairs): how linear it is
+    rank: int
+
+
+@dataclass(frozen=True)
+class LinearFit(_Multipliers):
+    """The linear map fitted to a sequence of iterates (:func:`fit`), before its fixed point."""
+
+    X: np.ndarray  # the iterates (rows)
+    V: np.ndarray  # the differences' leading left singular vectors (d × rank)
+    a: np.ndarray  # the differences in those coordinates (rank × m)
+    A: np.ndarray  # the fitted map (rank × rank)
+    multipliers: np.ndarray  # its eigenvalues (|·| descending)
+    residual: float  # as Extrapolation's
+    rank: int
+
+    def fixed_point(self) -> Extrapolation:
+        """The fixed point of the fitted map; ValueError for a multiplier at 1 (none)."""
+        if self.rank == 0:
+            return Extrapolation(self.X[-1].copy(), self.multipliers, self.residual, 0)
+        Im = self.A - np.eye(self.rank)
+        if np.linalg.cond(Im) > 1e12:
+            raise ValueError("the sequence has a multiplier at 1: no fixed point to extrapolate to")
+        x = self.X[-2] - self.V @ np.linalg.solve(Im, self.a[:, -1])
+        return Extrapolation(x, self.multipliers, self.residual, self.rank)
+
+
+def fit(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> LinearFit:
+    """The linear map of the iterates ``X`` (rows x_0 ... x_m) on their differences' leading
+    singular vectors, with its multipliers and residual: :func:`extrapolate` without the fixed
+    point (for a caller that first checks the multipliers). ValueError for fewer than 4 iterates
+    or non-finite values."""
     X = np.asarray(X, float)
     if X.ndim != 2 or len(X) < 4:
         raise ValueError("need at least 4 iterates (rows) of a vector sequence")
@@ -55,18 +81,25 @@ def extrapolate(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> 
     U = np.diff(X, axis=0).T  # d × m differences
     m = U.shape[1]
     V, s, _ = np.linalg.svd(U, full_matrices=False)
-    if not s[0] > 0:
-        return Extrapolation(X[-1].copy(), np.zeros(0), 0.0, 0)  # already a fixed point
+    if not s[0] > 0:  # already a fixed point
+        return LinearFit(X, V[:, :0], np.zeros((0, m)), np.zeros((0, 0)), np.zeros(0), 0.0, 0)
     r = int(np.sum(s > rcond * s[0])) if rank is None else int(rank)
     r = max(1, min(r, m - 2, V.shape[1]))
-    a = V[:, :r].T @ U  # r × m
+    Vr = V[:, :r]
+    a = Vr.T @ U  # r × m
     A = a[:, 1:] @ np.linalg.pinv(a[:, :-1])
-    fit = a[:, 1:] - A @ a[:, :-1]
-    res = float(np.linalg.norm(fit) / max(np.linalg.norm(a[:, 1:]), np.finfo(float).tiny))
+    res_fit = a[:, 1:] - A @ a[:, :-1]
+    res = float(np.linalg.norm(res_fit) / max(np.linalg.norm(a[:, 1:]), np.finfo(float).tiny))
     mu = np.linalg.eigvals(A)
     mu = mu[np.argsort(-np.abs(mu))]
-    Im = A - np.eye(r)
-    if np.linalg.cond(Im) > 1e12:
-        raise ValueError("the sequence has a multiplier at 1: no fixed point to extrapolate to")
-    x = X[-2] - V[:, :r] @ np.linalg.solve(Im, a[:, -1])
-    return Extrapolation(x, mu, res, r)
+    return LinearFit(X, Vr, a, A, mu, res, r)
+
+
+def extrapolate(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> Extrapolation:
+    """Fixed point of the iterates ``X`` (rows x_0 ... x_m) from the linear map fitted to them.
+
+    ``rank``: dimension of the fitted map (default: the differences' singular values above
+    ``rcond`` × the largest, at most m − 2 so that the fit is overdetermined). ValueError for
+    fewer than 4 iterates, non-finite values or a multiplier at 1 (no fixed point).
+    """
+    return fit(X, rank, rcond).fixed_point()
