@@ -1,4 +1,5 @@
-"""The fixed-step co-simulation algorithm: step order, input estimation, step schedules.
+"""The fixed-step co-simulation algorithm: step order and input estimation (the step schedules:
+:mod:`cosim.schedule`).
 
 Every component steps from ``t_k`` to ``t_k + H_k`` holding its inputs (zero-order hold; the
 gearbox FMU has no input derivatives). ``order="gauss-seidel"``: components step in topological
@@ -30,66 +31,22 @@ the only observer records, the steps after the first run in compiled code
 
 from __future__ import annotations
 
-import math
 import time as _time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
 from .components import Component
-from .fast_steps import DO_STEP, GET_REAL, run_steps
+from .fast_steps import compiled_rest, run_rest
 from .fmu_host import CosimError
-from .observers import Recorder
 
 ORDERS = ("gauss-seidel", "jacobi")
 INPUT_MODES = ("midpoint", "hold")
 
 #: a gather plan entry: (input index in Z, output index in Z, weight on Z, weight on P)
 Gather = tuple[int, int, float, float]
-
-
-def check_step(step: float) -> float:
-    """A communication step [s]: positive and finite, else ValueError."""
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ValueError(f"communication step {step!r} must be a positive finite time [s]")
-    return float(step)
-
-
-def communication_points(
-    start: float, step: float, t_stop: float, schedule: Iterable[tuple[float, float]] | None = None
-) -> np.ndarray:
-    """The communication points ``t_0 .. t_N`` of a run from ``start`` to ``t_stop``.
-
-    Fixed ``step``: ``t_stop`` rounded to a whole number of steps (within 1e-9 of a step).
-    ``schedule``: ``(t_j, H_j)`` pairs, step ``H_j`` from ``t_{j-1}`` (``start`` for j = 1) to
-    ``t_j``, each span a whole number of steps (within 1e-9), the last ``t_j`` equal to ``t_stop``.
-    """
-    if schedule is None:
-        n = int(math.floor((t_stop - start) / step + 1e-9))
-        if n < 1:
-            raise ValueError(f"stop time {t_stop!r} is less than one step ({step!r} s) after the start")
-        return start + step * np.arange(n + 1)
-    parts = [np.array([start])]
-    t_prev = start
-    for j, (t_j, h_j) in enumerate(schedule):
-        h_j = check_step(h_j)
-        if not (math.isfinite(t_j) and t_j > t_prev):
-            raise ValueError(f"schedule entry {j}: time {t_j!r} must be finite and after {t_prev!r}")
-        n = (t_j - t_prev) / h_j
-        if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
-            raise ValueError(
-                f"schedule entry {j}: [{t_prev!r}, {t_j!r}] s is not a whole number of steps {h_j!r} s"
-            )
-        parts.append(t_prev + h_j * np.arange(1, round(n) + 1))
-        parts[-1][-1] = t_j
-        t_prev = t_j
-    if len(parts) == 1:
-        raise ValueError("schedule is empty")
-    if abs(t_prev - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
-        raise ValueError(f"schedule ends at {t_prev!r}, not at the stop time {t_stop!r}")
-    return np.concatenate(parts)
 
 
 @dataclass(frozen=True)
@@ -389,33 +346,12 @@ class Loop:
                 self._gather(s.plan0)
         self.P[:] = self.Z
 
-    def _compiled(self, steppers: list[Slot], observers: Sequence[Observer], moving: bool,
-                  keep_P: bool) -> tuple[Slot, Recorder] | None:
-        """(the FMU, the recorder) when steps 1 .. n − 1 can run in compiled code
-        (:mod:`cosim.fast_steps`): one FMU steps, its inputs are set once (or it has none), no
-        tabled value moves, nothing extrapolates and the only observer is a :class:`Recorder`."""
-        if self.n < 2 or len(steppers) != 1 or len(observers) != 1 or keep_P or moving:
-            return None
-        s, rec = steppers[0], observers[0]
-        if not s.fmu or (s.ins and not s.static_in) or type(rec) is not Recorder:
-            return None
-        return s, rec
-
-    def _run_compiled(self, s: Slot, rec: Recorder) -> None:
-        fns, inst, vr, z_out, vri, z_int = s.compiled
-        idx, data = rec.target()
-        k, call, st = run_steps(fns, inst, self.times, self.Hs, 1, vr, z_out, vri, self.Z, z_int, idx, data)
-        if call < 0:
-            return
-        host, t = s.comp.host, float(self.times[k])
-        if call == DO_STEP:
-            host.check(st, f"fmi2DoStep(t={t:.9g} s, H={float(self.Hs[k]):.9g} s)", t)
-        host.check(st, "fmi2GetReal" if call == GET_REAL else "fmi2GetInteger", float(self.times[k + 1]))
-
     # -------------------------------------------------------------------- loop
-    def run(self, observers: Sequence[Observer] = ()) -> dict[str, float]:
+    def run(self, observers: Sequence[Observer] = (), recorder_only: bool = False) -> dict[str, float]:
         """Initialise, take every step; the observers see each communication point. Returns
-        (and keeps in ``stats``) the loop's timings."""
+        (and keeps in ``stats``) the loop's timings. ``recorder_only``: the one observer is a
+        :class:`cosim.observers.Recorder` (the caller's own), so the steps may run in compiled
+        code (:mod:`cosim.fast_steps`)."""
         n = self.n
         times, Hs = self.times.tolist(), self.Hs.tolist()
         perf = _time.perf_counter
@@ -443,7 +379,7 @@ class Loop:
         if not moving and TM is not None:
             Z[tm] = TM[0]
         keep_P = any(wb for s in steppers for *_, wb in s.plan) or any(s.extrapolate for s in steppers)
-        fast = self._compiled(steppers, observers, moving, keep_P)
+        fast = compiled_rest(self.n, steppers, observers, moving, keep_P) if recorder_only else None
         fmu_time = io_time = 0.0
         changed = False  # the weights hold the ratio of a real step change (not a float's spacing)
         wall0 = perf()
@@ -451,7 +387,7 @@ class Loop:
             if k == 1 and fast is not None:  # the rest in compiled code: the same FMI calls
                 a = perf()
                 try:
-                    self._run_compiled(*fast)
+                    run_rest(*fast, self.times, self.Hs, self.Z)
                 finally:
                     fmu_time += perf() - a
                 break
@@ -522,5 +458,5 @@ class Loop:
 
 
 __all__ = [
-    "INPUT_MODES", "ORDERS", "Loop", "Observer", "Slot", "System", "check_step", "communication_points",
+    "INPUT_MODES", "ORDERS", "Loop", "Observer", "Slot", "System",
 ]

@@ -14,6 +14,7 @@ x86-64 and AArch64 calling conventions pass both in the same registers).
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -97,4 +98,32 @@ def run_steps(fns: np.ndarray, inst: int, times: np.ndarray, Hs: np.ndarray, k0:
     return int(k), int(call), int(st)
 
 
-__all__ = ["DO_STEP", "GET_INTEGER", "GET_REAL", "functions", "run_steps"]
+def compiled_rest(n: int, steppers: list, observers: Sequence[Any], moving: bool,
+                  keep_P: bool) -> tuple[Any, Any] | None:
+    """(the FMU's slot, the recorder) when steps 1 .. n − 1 of a :class:`cosim.algorithm.Loop`
+    run can go through :func:`run_steps`: one FMU steps, its inputs are set once (or it has
+    none), no tabled value moves, nothing extrapolates (``moving``, ``keep_P``: the loop's) and
+    the one observer is the recorder (the loop is told so by its caller)."""
+    if n < 2 or len(steppers) != 1 or len(observers) != 1 or keep_P or moving:
+        return None
+    s = steppers[0]
+    if not s.fmu or (s.ins and not s.static_in):
+        return None
+    return s, observers[0]
+
+
+def run_rest(s: Any, rec: Any, times: np.ndarray, Hs: np.ndarray, Z: np.ndarray) -> None:
+    """Steps 1 .. len(Hs) − 1 of the FMU's slot ``s`` (its ``compiled`` calls) into the
+    recorder's rows; a call's status above Warning raises as the Python loop's check does."""
+    fns, inst, vr, z_out, vri, z_int = s.compiled
+    idx, data = rec.target()
+    k, call, st = run_steps(fns, inst, times, Hs, 1, vr, z_out, vri, Z, z_int, idx, data)
+    if call < 0:
+        return
+    host, t = s.comp.host, float(times[k])
+    if call == DO_STEP:
+        host.check(st, f"fmi2DoStep(t={t:.9g} s, H={float(Hs[k]):.9g} s)", t)
+    host.check(st, "fmi2GetReal" if call == GET_REAL else "fmi2GetInteger", float(times[k + 1]))
+
+
+__all__ = ["DO_STEP", "GET_INTEGER", "GET_REAL", "compiled_rest", "functions", "run_rest", "run_steps"]

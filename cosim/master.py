@@ -35,11 +35,12 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from .algorithm import INPUT_MODES, ORDERS, Loop, System, check_step, communication_points
+from .algorithm import INPUT_MODES, ORDERS, Loop, System
 from .components import Component, FMUComponent, SourceComponent
 from .fmu_host import CosimError, Variable
 from .observers import Progress, Recorder
 from .results import dataset, load, save, version
+from .schedule import check_step, communication_points
 from .ssd import read_ssp
 
 
@@ -256,7 +257,7 @@ class Master:
         recorder = Recorder(system.recorded)
         observers = [recorder] if progress is False else [recorder, Progress(progress)]
         try:
-            loop.run(observers)
+            loop.run(observers, recorder_only=progress is False)
         finally:
             self.last_loop_stats = loop.stats
         if not as_dataset:
