@@ -22,6 +22,10 @@ __all__ = ["state_scales", "gearbox_period_map", "observables", "OBSERVABLE_NAME
            "GearboxPoint", "analyse_gearbox"]
 
 
+_BEARINGS = np.array([STATE_NAMES.index(n) for n in ("x1", "y1", "x2", "y2")])
+_ANGLES = tuple(STATE_NAMES.index(n) for n in ("theta_d", "theta_1", "theta_2", "theta_g"))
+
+
 def _length(p: Parameters) -> float:
     return p.b if p.b > 0 else 1e-5
 
@@ -40,14 +44,19 @@ def observables(p: Parameters, t: np.ndarray, Y: np.ndarray) -> np.ndarray:
     Y = np.atleast_2d(np.asarray(Y, float))
     d, dd = delta(p, np.asarray(t, float), Y)
     L, w = _length(p), p.omegam
-    c = {n: Y[:, i] for i, n in enumerate(STATE_NAMES)}
-    cols = [d / L, dd / (w * L)]
-    cols += [c[n] / L for n in ("x1", "y1", "x2", "y2")]
-    cols += [c[n + "_dot"] / (w * L) for n in ("x1", "y1", "x2", "y2")]
-    cols += [p.rb1 * (c["theta_d"] - c["theta_1"]) / L, p.rb2 * (c["theta_2"] - c["theta_g"]) / L]
-    cols += [p.rb1 * (c["theta_d_dot"] - c["theta_1_dot"]) / (w * L),
-             p.rb2 * (c["theta_2_dot"] - c["theta_g_dot"]) / (w * L)]
-    return np.column_stack(cols)
+    wL = w * L
+    O = np.empty((len(Y), 14))  # (the same elementwise arithmetic as column by column)
+    O[:, 0] = d / L
+    O[:, 1] = dd / wL
+    O[:, 2:6] = Y[:, _BEARINGS] / L
+    O[:, 6:10] = Y[:, _BEARINGS + 8] / wL
+    td, t1, t2, tg = (Y[:, i] for i in _ANGLES)
+    O[:, 10] = p.rb1 * (td - t1) / L
+    O[:, 11] = p.rb2 * (t2 - tg) / L
+    td, t1, t2, tg = (Y[:, i + 8] for i in _ANGLES)
+    O[:, 12] = p.rb1 * (td - t1) / wL
+    O[:, 13] = p.rb2 * (t2 - tg) / wL
+    return O
 
 
 @dataclass

@@ -4,6 +4,7 @@ their period by clustering, and bifurcation-diagram data (paper Figs 3, 7b, 11b,
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -167,6 +168,15 @@ def poincare_period(P: np.ndarray, tol: float = 1e-2, n_max: int = 32, size: flo
     return PoincarePeriod(n_found, nc, tol, tol_abs, S, len(P), drift)
 
 
+@functools.lru_cache(maxsize=8)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The index pairs i < j of n points, row-major (np.triu_indices(n, 1)), read-only."""
+    i, j = np.triu_indices(n, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
 def correlation_dimension(P: np.ndarray, r_lo: float = 0.02, r_hi: float = 0.1, max_points: int = 1500,
                           seed: int = 0) -> float:
     """Correlation dimension of a point set (Grassberger-Procaccia slope of C(r) between
@@ -179,7 +189,8 @@ def correlation_dimension(P: np.ndarray, r_lo: float = 0.02, r_hi: float = 0.1, 
     S = attractor_size(P)
     if S == 0:
         return 0.0
-    d = np.sqrt(((P[:, None, :] - P[None, :, :]) ** 2).sum(-1))[np.triu_indices(len(P), 1)]
+    i, j = _pairs(len(P))
+    d = np.sqrt(((P[i] - P[j]) ** 2).sum(-1))  # each pair once (i < j, row-major)
     c_lo, c_hi = np.mean(d < r_lo * S), np.mean(d < r_hi * S)
     if c_lo == 0:
         return float("nan")
