@@ -61,6 +61,7 @@ import numpy as np
 
 from gearbox_fmu.parameters import Parameters
 
+from .shooting import RigidSplit
 from .studies import (
     PointResult,
     PointRunner,
@@ -113,10 +114,8 @@ def settled_period(PO: np.ndarray, tol: float, size: np.ndarray) -> int | None:
 
 
 @functools.lru_cache(maxsize=4)
-def _rigid_split(p: Parameters):  # noqa: ANN202 (a cosim.shooting.RigidSplit)
+def _rigid_split(p: Parameters) -> RigidSplit:
     """The split into free coordinates and the free rotation at ``p`` (one per point's blocks)."""
-    from .shooting import RigidSplit
-
     return RigidSplit(p)
 
 
