@@ -36,48 +36,37 @@ class PoincarePeriod:
     drift: float  # max over coordinates of |mean(first quarter) − mean(last quarter)| / std (0 if std = 0)
 
 
-def _dist(a: np.ndarray, b: np.ndarray, per_coord: bool) -> np.ndarray:
-    """Distance in tolerance units (points already divided by their tolerance)."""
-    d = np.abs(a - b)
-    return d.max(axis=-1) if per_coord else np.linalg.norm(d, axis=-1)
-
-
-def _clusters(Z: np.ndarray, per_coord: bool, cap: int) -> list[np.ndarray]:
-    """Greedy cluster centres (radius 1 in tolerance units), at most cap + 1 of them."""
-    centres: list[np.ndarray] = []
-    for p in Z:
-        if not centres or np.min(_dist(np.asarray(centres), p, per_coord)) > 1.0:
-            centres.append(p)
-            if len(centres) > cap:
-                break
-    return centres
-
-
 @njit(cache=True)
-def _max_abs(Z, i, C, j):
-    """max over coordinates of |Z[i] − C[j]|."""
+def _dist(Z, i, C, j, per_coord):
+    """Distance of Z[i] from C[j] in tolerance units: the largest coordinate difference
+    (per-coordinate tolerances), else the Euclidean distance."""
     m = 0.0
     for q in range(Z.shape[1]):
         d = abs(Z[i, q] - C[j, q])
-        if d > m:
-            m = d
-    return m
+        if per_coord:
+            if d > m:
+                m = d
+        else:
+            m += d * d
+    return m if per_coord else math.sqrt(m)
 
 
 @njit(cache=True)
-def _period_per_coord(Z, n_max):
-    """:func:`poincare_period`'s search with per-coordinate tolerances (points in tolerance
-    units, compared by their largest coordinate difference): (n or −1, number of clusters).
-    The same decisions as :func:`_clusters` and the loop over n (integer logic, exact maxima)."""
+def _period(Z, n_max, per_coord):
+    """:func:`poincare_period`'s search on the points Z (in tolerance units): (n or −1, number of
+    greedy clusters). Clusters: each point farther than 1 from every centre so far starts one
+    (at most n_max + 1); n: the smallest n <= n_max with every Z[k + n] within 1 of Z[k] (at
+    least 3 repetitions) whose points form exactly n clusters visited cyclically (each point's
+    nearest centre, the first of equals)."""
     N = Z.shape[0]
     C = np.empty((min(N, n_max + 1), Z.shape[1]))
     nc = 0
-    for i in range(N):  # greedy centres
+    for i in range(N):
         new = nc == 0
         if not new:
-            best = _max_abs(Z, i, C, 0)
+            best = _dist(Z, i, C, 0, per_coord)
             for j in range(1, nc):
-                best = min(best, _max_abs(Z, i, C, j))
+                best = min(best, _dist(Z, i, C, j, per_coord))
             new = best > 1.0
         if new:
             C[nc] = Z[i]
@@ -89,14 +78,14 @@ def _period_per_coord(Z, n_max):
             break
         m = 0.0
         for i in range(N - n):
-            m = max(m, _max_abs(Z, i + n, Z, i))
+            m = max(m, _dist(Z, i + n, Z, i, per_coord))
         if m <= 1.0:
             if nc == n:
                 lab = np.empty(N, np.int64)
-                for i in range(N):  # the first centre at the least distance
-                    best, arg = _max_abs(Z, i, C, 0), 0
+                for i in range(N):
+                    best, arg = _dist(Z, i, C, 0, per_coord), 0
                     for j in range(1, nc):
-                        d = _max_abs(Z, i, C, j)
+                        d = _dist(Z, i, C, j, per_coord)
                         if d < best:
                             best, arg = d, j
                     lab[i] = arg
@@ -145,22 +134,8 @@ def poincare_period(P: np.ndarray, tol: float = 1e-2, n_max: int = 32, size: flo
     if not 0 < tail <= 1:
         raise ValueError("tail must be in (0, 1]")
     Z = P[len(P) - max(int(round(tail * len(P))), 6):] / tol_abs
-    if per_coord:  # (compiled: the same decisions)
-        n_per, nc = _period_per_coord(Z, n_max)
-        n_found, nc = (None if n_per < 0 else int(n_per)), int(nc)
-    else:
-        centres = _clusters(Z, per_coord, n_max)
-        nc = len(centres)
-        n_found = None
-        for n in range(1, n_max + 1):
-            if len(Z) < 3 * n:
-                break
-            if np.max(_dist(Z[n:], Z[:-n], per_coord)) <= 1.0:
-                if nc == n:
-                    lab = np.argmin(_dist(Z[:, None, :], np.asarray(centres)[None, :, :], per_coord), axis=1)
-                    if np.all(lab[n:] == lab[:-n]) and len(set(lab[:n].tolist())) == n:
-                        n_found = n
-                break
+    n_per, nc = _period(np.ascontiguousarray(Z, float), n_max, per_coord)
+    n_found, nc = (None if n_per < 0 else int(n_per)), int(nc)
     q = max(len(P) // 4, 1)
     sd = P.std(axis=0)
     dm = np.abs(P[:q].mean(axis=0) - P[-q:].mean(axis=0))
