@@ -8,8 +8,9 @@ Three measurements, all in this process, on this machine, in the same run:
    second, grid steps and located crossings of δ = ±b per second, and the least-squares fit
    ``time = a · steps + c · crossings``.
 2. **FMI**: one FMU point through the harness (:class:`cosim.studies.FMURunner`) with a 6-period
-   window at T/8 and at T/320: the cost of one communication step (fmpy → pythonfmu → the
-   stepper → outputs read back and recorded), and of the smallest run (reset, parameters,
+   window at T/8 and at T/320: the cost of one communication step (the FMI calls from the
+   harness's compiled steps, the FMU's front end stepping natively, outputs read back and
+   recorded), the same through the Python loop, and of the smallest run (reset, parameters,
    start state, initialisation, 2 periods).
 2b. **The kernel's floor**: a bare RK4 loop over the same right-hand side, in registers (no crossing test,
    no tables, no memo, the time terms from libm at every stage) against the integrator, at
@@ -99,8 +100,11 @@ def kernel_floor() -> tuple[float, float]:
     return b_bare / n, b_int / n
 
 
-def fmi_costs() -> tuple[float, float]:
-    """(s per communication step, s per smallest run) through FMURunner at 300 rad/s."""
+def fmi_costs() -> tuple[float, float, float]:
+    """(s per communication step, s per smallest run, s per communication step in the Python
+    loop) through FMURunner at 300 rad/s. The runner's runs step in compiled code
+    (cosim.fast_steps); the same master with a second observer (the progress bar's check) keeps
+    its steps in the Python loop."""
     from cosim.maps import MAP_SETTINGS
     from cosim.studies import FMURunner, Settings
     from gearbox_fmu.parameters import Parameters
@@ -122,7 +126,17 @@ def fmi_costs() -> tuple[float, float]:
         coarse = best(dataclasses.replace(base, samples_per_T=8))
         fine = best(dataclasses.replace(base, samples_per_T=320))
         small = best(dataclasses.replace(base, n_poincare=2, n_window=1, samples_per_T=8))
-        return (fine - coarse) / (6 * (320 - 8)), small
+
+        def loop(progress: bool | None, spt: int) -> float:
+            b, T = math.inf, p.T
+            for _ in range(5):
+                t0 = time.perf_counter()
+                r.master.run(6 * T, progress=progress, schedule=[(6 * T, T / spt)], as_dataset=False)
+                b = min(b, time.perf_counter() - t0)
+            return b
+
+        python = (loop(None, 320) - loop(None, 8)) / (6 * (320 - 8))
+        return (fine - coarse) / (6 * (320 - 8)), small, python
     finally:
         r.close()
 
@@ -196,10 +210,12 @@ def main() -> None:
     b_bare, b_int = kernel_floor()
     print(f"kernel floor at 60 rad/s: a bare RK4 loop over the same right-hand side "
           f"{b_bare * 1e6:.3f} µs per step, the integrator {b_int * 1e6:.3f} µs ({b_int / b_bare:.2f}x)")
-    per_step, per_run = fmi_costs()
+    per_step, per_run, per_step_py = fmi_costs()
     print(f"FMI: {per_step * 1e6:.1f} µs per communication step (the window's T/160 sample costs "
           f"~1 µs of integration); {per_run * 1e3:.2f} ms for the smallest run (reset, parameters, "
           "state, initialisation, 2 periods)")
+    print(f"  the same steps in the Python loop (a second observer): {per_step_py * 1e6:.1f} µs per "
+          f"communication step, {per_step_py / per_step:.1f}x the compiled steps' (cosim.fast_steps)")
     acc, n, total, recs = row_split(a.points)
     w = np.array([r["params"]["omega1"] for r in recs])
     T = 2 * np.pi / w
