@@ -103,7 +103,6 @@ class Slot:
     nbuf: Any = None
     write_u: Any = None  # FMU: fmi2SetReal of ins from Z[u]
     step: Any = None  # FMU: fmi2DoStep(t, H, 1)
-    compiled: Any = None  # FMU: the arguments of fast_steps.run_steps but the range and the record
 
 
 class Loop:
@@ -176,9 +175,6 @@ class Loop:
                 s.write_u = h.real_writer(s.ins, base + 8 * s.u.start)
                 s.read_n, s.nbuf = h.integer_reader(s.ints)
                 s.step = h.stepper()
-                fns, inst = h.compiled_calls()
-                s.compiled = (fns, inst, h.value_references(s.outs), base + 8 * s.y.start,
-                              h.value_references(s.ints), s.n.start)
 
     def _plans(self) -> None:
         """Gather plans: where each connected input takes its value from, with which weights."""

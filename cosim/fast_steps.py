@@ -113,14 +113,18 @@ def compiled_rest(n: int, steppers: list, observers: Sequence[Any], moving: bool
 
 
 def run_rest(s: Any, rec: Any, times: np.ndarray, Hs: np.ndarray, Z: np.ndarray) -> None:
-    """Steps 1 .. len(Hs) − 1 of the FMU's slot ``s`` (its ``compiled`` calls) into the
-    recorder's rows; a call's status above Warning raises as the Python loop's check does."""
-    fns, inst, vr, z_out, vri, z_int = s.compiled
+    """Steps 1 .. len(Hs) − 1 of the FMU's slot ``s`` (its outputs into its segments of the loop's
+    ``Z``) into the recorder's rows; a call's status above Warning raises as the Python loop's
+    check does."""
+    host = s.comp.host
+    fns, inst = host.compiled_calls()
     idx, data = rec.target()
-    k, call, st = run_steps(fns, inst, times, Hs, 1, vr, z_out, vri, Z, z_int, idx, data)
+    z_out = Z.ctypes.data + 8 * s.y.start  # (the outputs' segment, as the slot's real reader)
+    k, call, st = run_steps(fns, inst, times, Hs, 1, host.value_references(s.outs), z_out,
+                            host.value_references(s.ints), Z, s.n.start, idx, data)
     if call < 0:
         return
-    host, t = s.comp.host, float(times[k])
+    t = float(times[k])
     if call == DO_STEP:
         host.check(st, f"fmi2DoStep(t={t:.9g} s, H={float(Hs[k]):.9g} s)", t)
     host.check(st, "fmi2GetReal" if call == GET_REAL else "fmi2GetInteger", float(times[k + 1]))
