@@ -27,11 +27,21 @@ class Component:
 
     @property
     def inputs(self) -> list[str]:
-        return [v.name for v in self.vars.values() if v.causality == "input"]
+        return list(self._named("input"))
 
     @property
     def outputs(self) -> list[str]:
-        return [v.name for v in self.vars.values() if v.causality == "output"]
+        return list(self._named("output"))
+
+    def _named(self, causality: str) -> tuple[str, ...]:
+        """The names of the variables of ``causality``, in order (kept until ``vars`` changes:
+        every run's loop asks)."""
+        key = (id(self.vars), len(self.vars))
+        if getattr(self, "_names_key", None) != key:
+            self._names_key, self._names = key, {}
+        if causality not in self._names:
+            self._names[causality] = tuple(v.name for v in self.vars.values() if v.causality == causality)
+        return self._names[causality]
 
     def var(self, name: str) -> Variable:
         try:

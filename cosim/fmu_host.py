@@ -137,6 +137,8 @@ class FMUHost:
         self._raw = self.fmu._functions  # fmpy internal: the bare ctypes functions (see the module doc)
         self._inst = self.fmu.component
         self._compiled: Any = None
+        self._set_plans: dict[tuple[str, ...], tuple] = {}  # (see set)
+        self._vr_arrays: dict[tuple[str, ...], ctypes.Array] = {}  # (see _bound)
         self.initialised = False
         self._terminated = self._freed = False
 
@@ -182,18 +184,37 @@ class FMUHost:
 
     def set(self, t: float = 0.0, **values: Any) -> None:
         """Set variables by name; a status above Warning raises :class:`CosimError` naming the
-        variable. The Reals go in one fmi2SetReal call (a point's 58 parameters: 0.2 ms one by
-        one); when it fails, one by one again, to name the culprit."""
-        reals = {k: (v.vr, float(val)) for k, val in values.items() if (v := self.var(k)).type == "Real"}
-        if len(reals) > 1:
-            n = len(reals)
-            vr, x = zip(*reals.values(), strict=True)  # (references, values)
-            status = self._raw["fmi2SetReal"](self._inst, (ctypes.c_uint * n)(*vr), n,
-                                              (ctypes.c_double * n)(*x))
-            if status <= WARNING:
-                values = {k: val for k, val in values.items() if k not in reals}
-        for k, val in values.items():
+        variable. The Reals go in one fmi2SetReal call and the Integers in one fmi2SetInteger
+        (a point's 58 parameters: 0.2 ms one by one); a batch that fails is set one by one
+        again, to name the culprit."""
+        names = tuple(values)
+        plan = self._set_plans.get(names)
+        if plan is None:
+            plan = self._set_plans[names] = self._set_plan(names)
+        rest = []
+        for keys, vr, ctype, fn, conv in plan[:2]:
+            n = len(keys)
+            if n > 1:
+                x = (ctype * n)(*[conv(values[k]) for k in keys])
+                if self._raw[fn](self._inst, vr, n, x) <= WARNING:
+                    continue
+            rest.extend(keys)
+        for k in (*rest, *plan[2]):
+            val = values[k]
             self.check(self.set_value(k, val), f"setting {k}={val!r}", t)
+
+    def _set_plan(self, names: tuple[str, ...]) -> tuple:
+        """For :meth:`set`: the Real and the Integer names with their value references, the rest."""
+        reals = [k for k in names if self.var(k).type == "Real"]
+        ints = [k for k in names if self.var(k).type in ("Integer", "Enumeration")]
+        batched = set(reals) | set(ints)
+
+        def batch(keys: list[str], ctype: Any, fn: str, conv: Callable) -> tuple:
+            return tuple(keys), self._vr_array(tuple(keys)), ctype, fn, conv
+
+        return (batch(reals, ctypes.c_double, "fmi2SetReal", float),
+                batch(ints, ctypes.c_int, "fmi2SetInteger", int),
+                tuple(k for k in names if k not in batched))
 
     def get(self, names: Sequence[str]) -> list[float]:
         """Real values by name."""
@@ -293,8 +314,17 @@ class FMUHost:
         return np.array([self.var(k).vr for k in names], dtype=np.uint32)
 
     def _bound(self, fn: str, names: Sequence[str], buf: Any) -> Callable[[], int]:
-        vr = (ctypes.c_uint * max(1, len(names)))(*[self.var(k).vr for k in names])
+        vr = self._vr_array(tuple(names))
         return functools.partial(self._raw[fn], self._inst, vr, len(names), buf)  # holds vr, buf
+
+    def _vr_array(self, names: tuple[str, ...]) -> ctypes.Array:
+        """The value references of ``names`` as a C array, made once per list of names (every
+        run's loop binds its readers anew)."""
+        vr = self._vr_arrays.get(names)
+        if vr is None:
+            refs = [self.var(k).vr for k in names]
+            vr = self._vr_arrays[names] = (ctypes.c_uint * max(1, len(names)))(*refs)
+        return vr
 
 
 __all__ = ["CosimError", "FMUHost", "Variable"]

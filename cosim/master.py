@@ -190,12 +190,10 @@ class Master:
                         f"set_input('{c.name}.{n}', value) or declare "
                         f"leave_unconnected('{c.name}.{n}')"
                     )
-            if c.kind == "fmu":
-                for n, v in c.vars.items():
-                    if v.causality == "input" and v.type != "Real" and (c.name, n) in self.connections:
-                        raise ValueError(
-                            f"input '{c.name}.{n}' is {v.type}: only Real inputs can be connected"
-                        )
+        for cn, n in self.connections:  # (the connected inputs, not every variable of an FMU)
+            c = self.components[cn]
+            if c.kind == "fmu" and (v := c.vars[n]).causality == "input" and v.type != "Real":
+                raise ValueError(f"input '{cn}.{n}' is {v.type}: only Real inputs can be connected")
 
     def topological_order(self) -> list[str]:
         """Components in Gauss-Seidel order; loops broken in declared order."""

@@ -389,9 +389,19 @@ class FMURunner:
             connect_torque(m, "load.T", "gearbox.Tg")
             m.record("gearbox", list(dict.fromkeys(POINCARE_VARS + WINDOW_VARS + EXTREMES)))
             self.master = m
-        else:
             d, g = source_params(p)
-            self.master.reset(params={"gearbox": params, "drive": d, "load": g})
+            self._given = {"gearbox": dict(params), "drive": d, "load": g}  # what the components hold
+            return m
+        # only what changed since the last run: a point's runs differ in their start state alone
+        d, g = source_params(p)
+        changed = {}
+        for c, ps in (("gearbox", params), ("drive", d), ("load", g)):
+            had = self._given[c]
+            diff = {k: v for k, v in ps.items() if k not in had or had[k] != v}
+            if diff:
+                changed[c] = diff
+                had.update(diff)
+        self.master.reset(params=changed)
         return self.master
 
     def run_point(

@@ -321,3 +321,21 @@ def test_accuracy_order_hold_first_midpoint_second(fmu_path):
     assert 1.7 < by["midpoint", 1200].observed_order < 2.3
     assert by["midpoint", 1200].error < 1e-3  # the default step H = 1e-4 s = T/1200 at 500 r/min
     assert by["midpoint", 1200].error < 0.3 * by["hold", 1200].error
+
+
+@pytest.mark.parametrize("bad", [{"delta": 1.0}, {"contact": 1}])  # an output, Real or Integer
+def test_batched_set_names_the_refused_variable(fmu_path, bad):
+    """FMUHost.set batches the Reals and the Integers; a batch the FMU refuses is set again one
+    by one, so the error names the variable, and the others keep their values."""
+    from cosim.fmu_host import FMUHost
+
+    host = FMUHost(fmu_path, "gearbox")
+    try:
+        host.setup(0.0)
+        with pytest.raises(CosimError, match=f"setting {next(iter(bad))}="):
+            host.set(0.0, omega1=300.0, Tdr=250.0, z1=21, init_mode=0, **bad)
+        host.check(host.enter_initialization(), "fmi2EnterInitializationMode", 0.0)
+        assert host.get(["omega1", "Tdr"]) == [300.0, 250.0]
+        assert host.get_int("z1") == 21
+    finally:
+        host.close()
