@@ -1,9 +1,10 @@
 """The one place where tasks run: this process, a local process pool, or a Dask cluster.
 
 :class:`Executor` runs ``fn(task, emit)`` for every task; each item a task passes to ``emit``
-reaches ``on_result(task_number, item)`` in the calling process as soon as it is produced
-(local pool: through a queue; Dask: through a ``distributed.Queue`` on the scheduler; in-process:
-at once), so the caller can store each point as it is done and show progress point by point.
+reaches ``on_result(task_number, item)`` in the calling process as soon as it is produced, or
+within :data:`BATCH_S` when items come faster than that (local pool: through a queue; Dask:
+through a ``distributed.Queue`` on the scheduler; both in batches; in-process: at once), so the
+caller can store each point as it is done and show progress point by point.
 
 - ``workers=0``: in this process (tests, debugging);
 - ``workers=N`` (default 2): N local worker processes started with the 'spawn' method (no fork
@@ -21,6 +22,7 @@ import os
 import queue
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -84,29 +86,84 @@ def _init_worker(q: Any, parent: int) -> None:
     _QUEUE = q
 
 
+#: a worker hands its items on in batches at most about this old [s]
+BATCH_S = 0.25
+
+
+class _Batches:
+    """A task's items, handed to ``send(list)`` in batches, in order: an item made at least
+    :data:`BATCH_S` after the previous one goes at once (with any waiting), others wait for more,
+    and a watcher thread sends what has waited BATCH_S. Fast items (a map's points: tens of ms)
+    then cost the caller one wake-up and one message per batch instead of one each, and none waits
+    for a slow one; a kill loses at most BATCH_S of work. :meth:`close` sends the rest."""
+
+    def __init__(self, send: Callable[[list], None]) -> None:
+        self.send, self.items = send, []
+        self.first = self.last = time.monotonic()
+        self.lock = threading.Lock()  # (held while sending: batches leave in order)
+        self.closed = threading.Event()
+        self.watcher = threading.Thread(target=self._watch, daemon=True, name="item-batches")
+        self.watcher.start()
+
+    def add(self, item: Any) -> None:
+        with self.lock:
+            now = time.monotonic()
+            if not self.items:
+                self.first = now
+            self.items.append(item)
+            if now - self.last >= BATCH_S:  # a slow item: nothing to gain by waiting
+                self._send()
+            self.last = now
+
+    def _watch(self) -> None:
+        while not self.closed.wait(BATCH_S / 4):
+            with self.lock:
+                if self.items and time.monotonic() - self.first >= BATCH_S:
+                    self._send()
+
+    def _send(self) -> None:
+        items, self.items = self.items, []
+        self.send(items)
+
+    def close(self) -> None:
+        self.closed.set()
+        self.watcher.join()
+        with self.lock:
+            if self.items:
+                self._send()
+
+
 def _call(fn: Callable, number: int, task: Any) -> None:
-    """Run one task in a local worker; its items, then ('done'/'error', ...), go to the queue."""
+    """Run one task in a local worker; its items (in batches), then ('done'/'error', ...), go to
+    the queue."""
+    out = _Batches(lambda items: _QUEUE.put(("items", number, items)))
     try:
-        fn(task, lambda item: _QUEUE.put(("item", number, item)))
+        fn(task, out.add)
     except BaseException as exc:
+        out.close()  # what the task made before it failed stays delivered
         _QUEUE.put(("error", number, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
         return
+    out.close()
     _QUEUE.put(("done", number, None))
 
 
 def _dask_call(task: Any, number: int, fn: Callable, queue_name: str) -> int:
-    """A task on a Dask worker: every item goes to the scheduler's queue as soon as it is made."""
+    """A task on a Dask worker: its items go to the scheduler's queue in batches (:class:`_Batches`)."""
     from distributed import Queue
 
     q = Queue(queue_name)
     n = 0
 
-    def emit(item: Any) -> None:
+    def send(items: list) -> None:
         nonlocal n
-        q.put((number, item))
-        n += 1
+        q.put((number, items))
+        n += len(items)
 
-    fn(task, emit)
+    out = _Batches(send)
+    try:
+        fn(task, out.add)
+    finally:
+        out.close()
     return n
 
 
@@ -213,8 +270,9 @@ class Executor:
                                 "a crash in the FMU?)"
                             ) from f.exception()
                     continue
-                if kind == "item":
-                    on_result(k, item)
+                if kind == "items":
+                    for it in item:
+                        on_result(k, it)
                 elif kind == "done":
                     left.discard(k)
                 else:
@@ -241,8 +299,9 @@ class Executor:
             except TimeoutError:
                 return 0
             got += q.get(batch=True) if wait is not None else []
-            for k, item in got:
-                on_result(k, item)
+            for k, items in got:
+                for item in items:
+                    on_result(k, item)
             return len(got)
 
         try:

@@ -285,3 +285,38 @@ def test_dask_local_cluster_with_worker_processes(tmp_path, fmu_path):
     assert {w.split(":")[1] for w in ds["worker"].values.ravel()} <= worker_pids
     assert np.all(np.isfinite(ds["poincare"].values))
     assert set(ds["library"].values.ravel()) == {str(ROOT / "gearbox_fmu")}
+
+
+def _emit_task(task, emit):
+    """A task for the executor's workers: ``n`` items, a pause before item 1, optionally a failure."""
+    kind, n, pause = task
+    for i in range(n):
+        if pause and i == 1:
+            time.sleep(pause)
+        emit((kind, i))
+    if kind == "fails":
+        raise ValueError("this task fails on purpose")
+
+
+def test_executor_batches_fast_items_and_delivers_each_in_time():
+    """Worker processes hand their items on in batches: every item arrives, in order; an item
+    waits at most about BATCH_S (the first of a slow task arrives long before the second)."""
+    from cosim.executor import BATCH_S, Executor
+
+    got = []
+    with Executor(2) as ex:
+        ex.run(_emit_task, [("fast", 400, 0.0), ("slow", 2, 2.0)],
+               lambda k, item: got.append((k, item, time.monotonic())))
+    assert [item for k, item, _ in got if k == 0] == [("fast", i) for i in range(400)]
+    slow = [(item, t) for k, item, t in got if k == 1]
+    assert [item for item, _ in slow] == [("slow", 0), ("slow", 1)]
+    assert slow[1][1] - slow[0][1] > 2.0 - 2 * BATCH_S
+
+
+def test_executor_delivers_what_a_failing_task_made_before_its_error():
+    from cosim.executor import Executor, WorkerError
+
+    got = []
+    with Executor(1) as ex, pytest.raises(WorkerError, match="fails on purpose"):
+        ex.run(_emit_task, [("fails", 50, 0.0)], lambda k, item: got.append(item))
+    assert got == [("fails", i) for i in range(50)]

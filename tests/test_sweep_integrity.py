@@ -80,6 +80,28 @@ def test_save_and_load_round_trip(continued, tmp_path):
     _same(res.ds, SweepResult.load(path).ds)  # a store folder loads too
 
 
+def test_point_file_is_the_npz_numpy_writes():
+    """point_file.encode writes its zip itself: the same entries, dtypes, shapes and values as
+    np.savez (a non-ASCII record, a 0-d string, empty and 2-D arrays, a non-contiguous one), and an
+    archive zipfile checks clean."""
+    import io
+    import zipfile
+
+    text = json.dumps({"reason": "Poincaré points repeat ≤ 32", "n": 1}, ensure_ascii=False)
+    arrays = {"poincare": np.arange(1700.0).reshape(100, 17), "y0": np.linspace(-1, 1, 16),
+              "empty": np.zeros(0), "strided": np.arange(40.0).reshape(8, 5)[:, ::2]}
+    data = point_file.encode(text, arrays)
+    ref = io.BytesIO()
+    np.savez(ref, record=np.array(text), **arrays)
+    assert zipfile.ZipFile(io.BytesIO(data)).testzip() is None
+    with np.load(io.BytesIO(data), allow_pickle=False) as z, np.load(io.BytesIO(ref.getvalue())) as zr:
+        assert z.files == zr.files == ["record", *arrays]
+        for k in z.files:
+            assert z[k].dtype == zr[k].dtype and z[k].shape == zr[k].shape
+            np.testing.assert_array_equal(z[k], zr[k])
+    assert str(np.load(io.BytesIO(data))["record"]) == text
+
+
 def test_damaged_point_files_are_named_and_recomputed(continued, tmp_path, capsys):
     """Truncated, zeroed, corrupted and altered (one float) point files: found at resume, named on
     stderr, moved aside, recomputed to the same numbers."""
