@@ -109,15 +109,28 @@ class Loop:
     """The resolved step loop of one run over the communication points ``times``."""
 
     def __init__(self, system: System, times: np.ndarray) -> None:
-        self.sys, self.times = system, times
-        self.n = len(times) - 1
-        self.Hs = np.diff(times)
-        self.stats: dict[str, float] = {}
+        self.sys = system
         comps = system.components
         self.seq = [comps[c] for c in system.order]
         self.slots: dict[str, Slot] = {}
         self._layout()
         self._plans()
+        self._plans0 = {name: list(s.plan) for name, s in self.slots.items()}  # (_rescale edits plans)
+        self.restart(times)
+
+    def restart(self, times: np.ndarray) -> None:
+        """Ready for a run over ``times``: values and plans as resolved (the constant inputs'
+        values as the system has them now), the FMUs' calls still bound to the same ``Z``."""
+        self.times = times
+        self.n = len(times) - 1
+        self.Hs = np.diff(times)
+        self.stats: dict[str, float] = {}
+        self.Z[:] = 0.0
+        self.P[:] = 0.0
+        for key, j in self.const_idx.items():
+            self.Z[j] = self.sys.constants[key]
+        for name, s in self.slots.items():
+            s.plan[:] = self._plans0[name]
 
     # ------------------------------------------------------------------ layout
     def _layout(self) -> None:

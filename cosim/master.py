@@ -71,6 +71,7 @@ class Master:
         self.recorded: dict[str, list[str] | None] = {}
         self.initial_inputs = "outputs"  # "outputs" | "zero" (fmpy.ssp's first step, for comparisons)
         self.last_loop_stats: dict[str, float] = {}
+        self._loop: tuple[tuple, Loop] | None = None  # (the system's wiring, its resolved loop)
         self._cleanup: list[Callable[[], object]] = []
         self._closed = False
 
@@ -236,31 +237,47 @@ class Master:
         steps (within 1e-9 of a step), the last ``t_j`` equal to ``t_stop``; None: ``self.step``
         throughout.
         as_dataset: False returns plain arrays instead, {"time": ..., "comp.var": ...} (no units
-        or attributes; cheaper for many short runs).
+        or attributes; cheaper for many short runs), a :class:`cosim.observers.Columns`.
         """
         self.validate(t_stop)
         times = communication_points(self.start, self.step, t_stop, schedule)
-        gauss_seidel = self.order == "gauss-seidel"
-        system = System(
-            components=self.components,
-            order=self.topological_order() if gauss_seidel else list(self.components),
-            connections=self.connections,
-            constants=self.constants,
-            recorded=self._record_list(),
-            jacobi=not gauss_seidel,
-            midpoint=self.inputs == "midpoint",
-            zero_first=self.initial_inputs == "zero",
-        )
-        loop = Loop(system, times)
-        recorder = Recorder(system.recorded)
+        loop = self._resolved(times)
+        recorder = Recorder(loop.sys.recorded)
         observers = [recorder] if progress is False else [recorder, Progress(progress)]
         try:
             loop.run(observers, recorder_only=progress is False)
         finally:
             self.last_loop_stats = loop.stats
         if not as_dataset:
-            return {"time": times, **recorder.columns()}
+            return recorder.columns(times)
         return dataset(recorder.columns(), times, self.components, self._settings(schedule is not None))
+
+    def _resolved(self, times: np.ndarray) -> Loop:
+        """The step loop of a run over ``times``: the last run's, when the wiring is the same
+        (components, connections, constant inputs, recorded variables, settings; a run of many
+        short ones resolves it once), else resolved anew."""
+        recorded = self._record_list()
+        wiring = (self.order, self.inputs, self.initial_inputs, tuple(map(id, self.components.values())),
+                  tuple(self.components), tuple(self.connections.items()), tuple(self.constants),
+                  tuple(recorded))
+        if self._loop is not None and self._loop[0] == wiring:
+            loop = self._loop[1]
+            loop.restart(times)
+            return loop
+        gauss_seidel = self.order == "gauss-seidel"
+        system = System(
+            components=self.components,
+            order=self.topological_order() if gauss_seidel else list(self.components),
+            connections=self.connections,
+            constants=self.constants,
+            recorded=recorded,
+            jacobi=not gauss_seidel,
+            midpoint=self.inputs == "midpoint",
+            zero_first=self.initial_inputs == "zero",
+        )
+        loop = Loop(system, times)
+        self._loop = (wiring, loop)
+        return loop
 
     def _settings(self, scheduled: bool) -> dict[str, Any]:
         """The run's description for the Dataset's attributes."""

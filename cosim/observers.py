@@ -46,9 +46,25 @@ class Recorder:
     def finished(self) -> None:
         self._take = None
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """{"comp.var": values at t_0..t_N}."""
-        return {f"{cn}.{vn}": self.data[:, j] for j, (cn, vn) in enumerate(self.variables)}
+    def columns(self, times: np.ndarray | None = None) -> Columns:
+        """{"comp.var": values at t_0..t_N} (views of one table, see :class:`Columns`), after
+        "time": ``times`` when given."""
+        return Columns(self.data, [f"{cn}.{vn}" for cn, vn in self.variables], times)
+
+
+class Columns(dict):
+    """A record's columns by name ("comp.var"), views of one table ``data`` (time × variables),
+    after "time" when ``times`` are given; :meth:`take` picks several at once."""
+
+    def __init__(self, data: np.ndarray, names: Sequence[str], times: np.ndarray | None = None) -> None:
+        super().__init__(() if times is None else (("time", times),))
+        self.update(zip(names, data.T, strict=True))
+        self.data = data
+        self.position = {n: j for j, n in enumerate(names)}
+
+    def take(self, names: Sequence[str], rows: slice | np.ndarray) -> np.ndarray:
+        """The columns ``names`` at ``rows`` (a slice or indices), one column each: a new array."""
+        return self.data[rows][:, [self.position[n] for n in names]]
 
 
 class Progress:
@@ -92,4 +108,4 @@ class Progress:
             self.bar = None
 
 
-__all__ = ["PROGRESS_AFTER", "Progress", "Recorder"]
+__all__ = ["PROGRESS_AFTER", "Columns", "Progress", "Recorder"]

@@ -427,13 +427,13 @@ class FMURunner:
         i_w = int(np.flatnonzero(on_T & (np.round(k) == n_a))[0])  # window start n_a T
         if len(iP) != st.n_poincare:
             raise RuntimeError(f"expected {st.n_poincare} Poincaré samples, got {len(iP)}")
-        P = _columns(ds, POINCARE_VARS, iP)
+        P = ds.take(_GB_POINCARE, iP)
         tP = (n_tr + 1 + np.arange(len(P))) * T
         w = {n: ds[f"gearbox.{n}"][i_w:-1].copy() for n in WINDOW_VARS}
         t = ds["time"][i_w:-1].copy()
-        y_start = _columns(ds, STATE_NAMES, slice(0, 1))[0]  # read back from the FMU at t = 0
-        Yw = _columns(ds, STATE_NAMES, slice(i_w, -1))
-        ext = _columns(ds, EXTREMES, slice(iP[0] + 1, None))  # the steps after the first Poincaré instant
+        y_start = ds.take(_GB_STATES, slice(0, 1))[0]  # read back from the FMU at t = 0
+        Yw = ds.take(_GB_STATES, slice(i_w, -1))
+        ext = ds.take(_GB_EXTREMES, slice(iP[0] + 1, None))  # the steps after the first Poincaré instant
         return PointResult(
             p, y_start, P[-1, :16].copy(), tP, P, t, w, Yw, time.perf_counter() - t0,
             float(ext[:, 0].max()), float(ext[:, 1].min()),
@@ -445,9 +445,9 @@ class FMURunner:
             self.master = None
 
 
-def _columns(ds: dict[str, np.ndarray], names, rows) -> np.ndarray:
-    """The recorded ``names`` at ``rows`` (a slice or an index array), one column each."""
-    return np.column_stack([ds[f"gearbox.{n}"][rows] for n in names])
+#: the recorded columns of the FMU runs (cosim.observers.Columns names)
+_GB_POINCARE, _GB_STATES, _GB_EXTREMES = (tuple(f"gearbox.{n}" for n in names)
+                                          for names in (POINCARE_VARS, STATE_NAMES, EXTREMES))
 
 
 def classify(r: PointResult, st: Settings) -> dict:

@@ -203,6 +203,49 @@ def test_rerun_and_reset(fmu_path):
     assert np.array_equal(c, d)
 
 
+def test_reruns_share_one_resolved_loop_and_match_a_fresh_master(fmu_path):
+    """A master resolves its step loop once for runs of the same wiring (a map's many short
+    runs): its extrapolation weights, rescaled within a run at a step change, start each run as
+    resolved, so every rerun equals a fresh master's run; a changed wiring resolves anew, and a
+    constant input's new value is taken."""
+    sched = [(0.01, 1e-4), (0.0102, 2e-4)]  # the last step doubles: the run ends rescaled
+
+    def run(m, name="gearbox.delta"):
+        return m.run(sched[-1][0], schedule=sched, as_dataset=False)[name].copy()
+
+    with generator_master(fmu_path, 1e-4, "gauss-seidel", inputs="midpoint") as m, \
+            generator_master(fmu_path, 1e-4, "gauss-seidel", inputs="midpoint") as fresh:
+        m.record("gearbox", ["delta"])
+        fresh.record("gearbox", ["delta"])
+        a = run(m)
+        loop = m._loop[1]
+        assert any(s.extrapolate for s in loop.slots.values())
+        assert np.array_equal(run(m), a) and m._loop[1] is loop
+        assert np.array_equal(run(fresh), a)
+        m.record("gearbox", ["x1"])  # another recorded variable: a new layout
+        assert np.array_equal(run(m), a) and m._loop[1] is not loop
+
+    def held(tg):  # the load torque a constant input
+        m = Master(step=1e-4)
+        m.add_fmu("gearbox", fmu_path, params={"omega1": W1, "Tdr": 0.0, "Tgr": 0.0})
+        m.add_source("drive", HarmonicTorque(Tm=400.0, Tr=0.0, omega=W1))
+        connect_torque(m, "drive.T", "gearbox.Td")
+        m.set_input("gearbox.Tg", tg)
+        for ref in harmonic_inputs("gearbox.Tg"):
+            m.leave_unconnected(ref)
+        m.record("gearbox", ["delta", "Tg"])  # (a constant input is recorded as its value)
+        return m
+
+    with held(350.0) as m, held(420.0) as fresh:
+        first = run(m)
+        loop = m._loop[1]
+        m.set_input("gearbox.Tg", 420.0)
+        again = run(m)
+        assert m._loop[1] is loop and not np.allclose(again, first)
+        assert np.array_equal(again, run(fresh))
+        assert np.all(run(m, "gearbox.Tg") == 420.0)
+
+
 # ------------------------------------------------------------------------ orders
 def test_jacobi_and_gauss_seidel_converge_to_each_other(fmu_path):
     """With a feedback loop (generator on omega_g) the two orders differ by O(H)."""
