@@ -128,6 +128,8 @@ def _make_interface():
 # each instantiation.)
 _INTERFACE = globals().get("_INTERFACE") or _make_interface()
 _VARIABLES, _REALS, _INTS, _REAL_OUTPUTS, _INT_OUTPUTS = _INTERFACE
+#: every parameter and input at its start value (an instance's attributes after __init__)
+_DEFAULTS = {name: v[0] for table in (lib.PARAMETERS, lib.INPUTS) for name, v in table.items()}
 
 
 class _NativeStep(ctypes.Structure):
@@ -212,10 +214,7 @@ class GearRotorBearing(Fmi2Slave):
         self._error = None
         self._start_time = 0.0
         self._restored = False  # a state set before initialisation survives exit_initialization_mode
-        for name, (default, *_rest) in lib.PARAMETERS.items():
-            setattr(self, name, default)
-        for name, (default, *_rest) in lib.INPUTS.items():
-            setattr(self, name, default)
+        self.__dict__.update(_DEFAULTS)  # every parameter and input at its start value
         self._set_outputs(lib.initial_outputs())
         self._in_init = False
         self._preview_values = None

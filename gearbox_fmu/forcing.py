@@ -44,13 +44,12 @@ def _build(p: np.ndarray, tq: Sequence[float], h: float) -> np.ndarray:
     N = round(Tm / h)
     if N < 1 or abs(Tm / h - N) > 1e-9 * N:
         return NO_TABLE
-    q_ok = None
-    for q in range(1, 65):
-        cycles = [q * Tm * w / (2.0 * math.pi) for w in (tq[2], tq[6])]
-        if all(abs(c - round(c)) <= 1e-9 * max(1.0, abs(c)) for c in cycles):
-            q_ok = q
-            break
-    if q_ok is None or q_ok * N > _MAX_TABLE:
+    q = np.arange(1.0, 65.0)  # the smallest q <= 64 mesh periods holding whole torque periods
+    whole = np.ones(q.size, bool)
+    for w in (tq[2], tq[6]):
+        cycles = q * Tm * w / (2.0 * math.pi)
+        whole &= np.abs(cycles - np.round(cycles)) <= 1e-9 * np.maximum(1.0, np.abs(cycles))
+    if not whole.any() or (q_ok := int(np.argmax(whole)) + 1) * N > _MAX_TABLE:
         return NO_TABLE
     P = q_ok * N
     tab = np.empty((2, P, 4))

@@ -43,6 +43,22 @@ for _s in ("d", "g"):
                          f"T{_s}_omega": ("rad/s", None), f"T{_s}_phase": ("rad", PHASE_LIMIT)})
 
 
+_X0_LIMITS = np.array([STATE_LIMITS[u] for u in STATE_UNITS])
+_LAST: list = [None, None]  # the values last validated, and their Parameters (frozen)
+
+
+def _validated(values: dict[str, Any]) -> Parameters:
+    """``Parameters(**values)`` (ValueError naming a bad one), or the last one when ``values``
+    are the same, type for type: a driver's runs of one operating point differ in their start
+    state alone."""
+    last, params = _LAST
+    if last is not None and last == values and all(type(v) is type(last[k]) for k, v in values.items()):
+        return params
+    params = Parameters(**values)
+    _LAST[:] = dict(values), params
+    return params
+
+
 def omega_limit(h: float) -> float:
     """Largest harmonic input frequency the grid step ``h`` resolves: at least
     STEPS_PER_HARMONIC_PERIOD internal steps per period [rad/s]."""
@@ -62,7 +78,7 @@ class Session:
         """Validate everything; raise ValueError with the offending name and value."""
         self._args = {"values": dict(values), "t0": t0, "h_max": h_max, "init_mode": init_mode,
                       "x0": None if x0 is None else np.array(x0, float), "dpsi0": dpsi0}
-        self.params = Parameters(**values)
+        self.params = _validated(values)
         Tm = self.params.Tm
         if not (isinstance(h_max, int | float) and H_MIN <= h_max <= Tm):
             raise ValueError(f"parameter h_max={h_max!r} s must be within [{H_MIN:g}, {Tm!r}] s "
@@ -78,8 +94,9 @@ class Session:
             y0 = np.asarray(x0, float)
             if y0.shape != (NSTATE,) or not np.all(np.isfinite(y0)):
                 raise ValueError("the 16 initial state values must be finite")
-            for name, unit, v in zip(STATE_NAMES, STATE_UNITS, y0, strict=True):
-                check_value("x0_" + name, float(v), ANY, STATE_LIMITS[unit], unit)
+            if not np.all(np.abs(y0) <= _X0_LIMITS):  # then name the first beyond its limit
+                for name, unit, v in zip(STATE_NAMES, STATE_UNITS, y0, strict=True):
+                    check_value("x0_" + name, float(v), ANY, STATE_LIMITS[unit], unit)
         else:
             raise ValueError(f"init_mode={init_mode!r} must be {INIT_EQUILIBRIUM} or {INIT_GIVEN}")
         self._pk = pack(self.params)

@@ -165,3 +165,18 @@ def test_toml_partial_unknown_and_bad(tmp_path) -> None:
     bad.write_text("[parameters]\nm2 = -3.0\n")
     with pytest.raises(ValueError, match=r"m2=-3\.0.*> 0"):
         Parameters.from_toml(bad)
+
+
+def test_a_session_validates_any_values_but_the_last_ones_again():
+    """A session reuses the last validated Parameters only for values equal type for type: a
+    changed value, or z1 as a float (20.0 == 20), is validated anew."""
+    from gearbox_fmu.session import Session
+
+    v = Parameters().as_dict()
+    assert Session(dict(v)).params == Parameters()
+    with pytest.raises(ValueError, match="z1=20.0"):
+        Session({**v, "z1": float(v["z1"])})
+    with pytest.raises(ValueError, match="km=-1.0"):
+        Session({**v, "km": -1.0})
+    s = Session({**v, "km": 2 * v["km"]})
+    assert s.params.km == 2 * v["km"] and Session(dict(v)).params == Parameters()
