@@ -400,8 +400,9 @@ class FMURunner:
             diff = {k: v for k, v in ps.items() if k not in had or had[k] != v}
             if diff:
                 changed[c] = diff
-                had.update(diff)
         self.master.reset(params=changed)
+        for c, diff in changed.items():
+            self._given[c].update(diff)
         return self.master
 
     def run_point(

@@ -87,6 +87,15 @@ def largest_lyapunov(step_period: Callable[[np.ndarray], np.ndarray], y0: np.nda
     u = proj(np.random.default_rng(seed).standard_normal(y.size))
     u /= np.linalg.norm(u)
     z = y + d0 * u * scale
+    fast = getattr(step_period, "separations", None)
+    if fast is not None and ref is not None and project is not None and project == step_period.project \
+            and not progress:  # the library's period map: the same loop in compiled code
+        logs = fast(ref, z, d0, n_align, n_periods, math.inf if stop_above is None else stop_above, n_min,
+                    np.ascontiguousarray(scale))
+        total_k = np.cumsum(logs)  # (a running sum, in order: the loop's totals)
+        running = total_k / (np.arange(1, len(logs) + 1) * period)
+        lpp = float(total_k[-1]) / len(logs)
+        return Lyapunov(lpp / period, lpp, period, len(logs), d0, running)
     total = 0.0
     running = np.empty(n_periods)
     it = range(-n_align, n_periods)
