@@ -394,12 +394,8 @@ class FMURunner:
             return m
         # only what changed since the last run: a point's runs differ in their start state alone
         d, g = source_params(p)
-        changed = {}
-        for c, ps in (("gearbox", params), ("drive", d), ("load", g)):
-            had = self._given[c]
-            diff = {k: v for k, v in ps.items() if k not in had or had[k] != v}
-            if diff:
-                changed[c] = diff
+        changed = {c: diff for c, ps in (("gearbox", params), ("drive", d), ("load", g))
+                   if (diff := {k: v for k, v in ps.items() if self._given[c].get(k, _UNSET) != v})}
         self.master.reset(params=changed)
         for c, diff in changed.items():
             self._given[c].update(diff)
@@ -446,9 +442,10 @@ class FMURunner:
             self.master = None
 
 
-#: the recorded columns of the FMU runs (cosim.observers.Columns names)
-_GB_POINCARE, _GB_STATES, _GB_EXTREMES = (tuple(f"gearbox.{n}" for n in names)
-                                          for names in (POINCARE_VARS, STATE_NAMES, EXTREMES))
+#: the recorded columns of the FMU runs (cosim.observers.Columns names); a value no parameter has
+_GB_POINCARE, _GB_STATES, _GB_EXTREMES = (tuple(f"gearbox.{n}" for n in v)
+                                          for v in (POINCARE_VARS, STATE_NAMES, EXTREMES))
+_UNSET = object()
 
 
 def classify(r: PointResult, st: Settings) -> dict:
