@@ -4,7 +4,8 @@ A sweep is a list of tasks (:meth:`SweepSpec.tasks`: one independent point, or o
 chunk run up or down), run by one :class:`cosim.executor.Executor` (a local 'spawn' process
 pool of ``workers`` processes by default, this process with ``workers=0``, a Dask cluster when
 ``scheduler`` is given) into one :class:`cosim.store.Store`: every point is written, with its
-checksum, as soon as its worker has it, by the calling process only. A killed sweep restarted
+checksum, as soon as the calling process has it (a worker hands its points on within
+``cosim.executor.BATCH_S`` = 0.25 s), by the calling process only. A killed sweep restarted
 with the same spec and store verifies the stored points (a bad file is named, moved aside and
 recomputed) and computes only what is missing; a continuation chunk resumes after its last
 stored point, from that point's end state (the same numbers as an uninterrupted run). A point
