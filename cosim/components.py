@@ -24,6 +24,8 @@ class Component:
         self.vars: dict[str, Variable] = {}
         self.params: dict[str, Any] = {}
         self.model_name = ""
+        self._names_key: tuple | None = None  # (see _named)
+        self._names: dict[str, tuple[str, ...]] = {}
 
     @property
     def inputs(self) -> list[str]:
@@ -37,7 +39,7 @@ class Component:
         """The names of the variables of ``causality``, in order (kept until ``vars`` changes:
         every run's loop asks)."""
         key = (id(self.vars), len(self.vars))
-        if getattr(self, "_names_key", None) != key:
+        if self._names_key != key:
             self._names_key, self._names = key, {}
         if causality not in self._names:
             self._names[causality] = tuple(v.name for v in self.vars.values() if v.causality == causality)
