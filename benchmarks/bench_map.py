@@ -18,7 +18,7 @@ whatever the transient, and the estimated time of the full 200 x 100 map and of 
 on N workers.
 
 With ``--reset-angle`` the map and both references start every continued point with the free
-rotation's angle ψ at 0 (:func:`cosim.studies.continue_state`): the history variable that
+rotation's angle ψ at 0 (:func:`cosim.free_rotation.continue_state`): the history variable that
 differs between a map and a sweep whose points ran for different times.
 
     .venv/bin/python benchmarks/bench_map.py [--preset omega-er] [--rows 100] [--workers 2]

@@ -41,7 +41,7 @@ the period, records the full ``n_poincare`` (chaos and quasi-periodic motion kee
 count, the 0-1 test and the LLE their input).
 
 **The studies' clock** (``Settings.study_clock``). Continuation resets the free rotation's speed
-at every point but carries its angle ψ (:func:`cosim.studies.continue_state`), and within a
+at every point but carries its angle ψ (:func:`cosim.free_rotation.continue_state`), and within a
 point the eccentric terms accelerate it, so ψ, the phase of the gears against the time-based
 excitations, grows by about a t²/2 per point: a point that ends early hands on another ψ than
 the studies' fixed transient and full record would have, and where attractors coexist ψ selects
@@ -61,6 +61,7 @@ import numpy as np
 
 from gearbox_fmu.parameters import Parameters
 
+from .free_rotation import advance_free_rotation
 from .shooting import RigidSplit
 from .studies import (
     PointResult,
@@ -68,8 +69,6 @@ from .studies import (
     Settings,
     classify,
     periods,
-    rigid_coordinate,
-    turn_free_rotation,
 )
 
 #: Poincaré samples of every transient block (the settle test: periods n <= 8; the fit of an
@@ -135,7 +134,8 @@ def jump(p: Parameters, Y: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, in
             break
         try:
             f = fit(sub[:, :14], rcond=1e-8)
-            e = f.fixed_point() if f.contracting() and f.residual <= FIT_RESIDUAL else None
+            # (the residual first: a fit it rejects needs no eigenvalues)
+            e = f.fixed_point() if f.residual <= FIT_RESIDUAL and f.contracting() else None
         except (ValueError, np.linalg.LinAlgError):
             continue
         if e is not None:  # (the fixed point only of a fit that would be taken)
@@ -168,18 +168,6 @@ def chaotic(p: Parameters, P: np.ndarray, st: Settings) -> bool:
     ly = largest_lyapunov(m, ref[0], CHAOS_PERIODS, d0=1e-6, norm_scale=m.norm_scale, period=m.T,
                           project=m.project, n_align=CHAOS_ALIGN, reference=ref)
     return ly.lle_per_period > st.chaos_stop
-
-
-def advance_free_rotation(p: Parameters, P: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
-    """``y`` with its free rotation moved on by ``n`` periods T: ψ at the Poincaré instants of the
-    states ``P`` (rows one period apart, the last one ``y``'s instant) fitted by a quadratic in
-    time, extrapolated n T on; the angle and the speed shifted along the rigid mode."""
-    if n <= 0 or len(P) < 4:
-        return np.array(y, float)
-    k = np.arange(len(P)) - (len(P) - 1)  # periods before the last instant
-    psi = np.array([rigid_coordinate(p, q, rates=False) for q in P])
-    c2, c1, _ = np.polyfit(k, psi, 2)
-    return turn_free_rotation(p, y, c1 * n + c2 * n * n, 2.0 * c2 * n / p.T)  # ψ(n) − ψ(0), its rate
 
 
 def run_settled(

@@ -9,7 +9,7 @@ rigid-body mode ψ (θd = θ1 = ψ, θ2 = θg = ψ rb1/rb2) has zero stiffness. 
 in coordinates z = L y split from it (:class:`RigidSplit`): 14 free coordinates ξ (the complement
 of the rigid mode, orthonormal in the scaled norm of :func:`cosim.analysis.gearbox.state_scales`),
 the rigid angle ψ and the rigid speed ψ̇ (the inertia-weighted means of the four angles and
-rates, :func:`cosim.studies.rigid_coordinate`). Shooting solves, for the unknowns (ξ(0), ψ̇(0)),
+rates, :func:`cosim.free_rotation.rigid_coordinate`). Shooting solves, for the unknowns (ξ(0), ψ̇(0)),
 
     ξ(nT) − ξ(0) = 0   (14 equations: the orbit repeats in the free coordinates)
     ψ(nT) − ψ(0) = 0   (zero mean drift of the free rotation)

@@ -88,7 +88,7 @@ class Settings:
     #                        cosim.analysis.motion); 0: every one of the lle_periods
     study_clock: bool = False  # with settle_tol > 0: a settled point's free rotation is advanced, before
     #                            its record and before it is handed on, to where the fixed transient and
-    #                            full record would have left it (cosim.settle.advance_free_rotation)
+    #                            full record would have left it (cosim.free_rotation.advance_free_rotation)
     chaos_stop: float = 0.0  # > 0, with settle_tol > 0: the transient also ends when the first block
     #                          that has not settled shows a largest Lyapunov exponent above this per
     #                          period (cosim.settle.chaotic); 0: such points run to the cap
@@ -267,51 +267,6 @@ def fmu_params(p: Parameters, y0: np.ndarray | None, st: Settings) -> dict[str, 
     return values
 
 
-def rigid_coordinate(p: Parameters, y: np.ndarray, rates: bool = True) -> float:
-    """The free rotation's speed ψ̇ (``rates``) or angle ψ (input side) in the state ``y``: the
-    inertia-weighted mean Σ J_i n_i q_i / Σ J_i n_i² over (θd, θ1, θ2, θg), n = (1, 1, rb1/rb2,
-    rb1/rb2), which is exact for a pure rigid-body motion."""
-    n = p.rb1 / p.rb2
-    J = np.array([p.Jd, p.J1 + p.m1 * p.rho1**2, p.J2 + p.m2 * p.rho2**2, p.Jg])
-    w = J * np.array([1.0, 1.0, n, n])
-    q = np.asarray(y, float)[[8, 11, 14, 15] if rates else [0, 3, 6, 7]]
-    return float(w @ q / (w @ np.array([1.0, 1.0, n, n])))
-
-
-def turn_free_rotation(p: Parameters, y: np.ndarray, d_psi: float, d_rate: float = 0.0) -> np.ndarray:
-    """A copy of the state ``y`` with the free rotation's angle ψ moved by ``d_psi`` and its speed
-    by ``d_rate`` (input side), along the rigid mode: the elastic coordinates stay."""
-    out = np.array(y, float)
-    out[:8] += rigid_mode_speeds(p, d_psi)  # (the same shape for angles)
-    out[8:] += rigid_mode_speeds(p, d_rate)
-    return out
-
-
-def continue_state(y_end: np.ndarray, p_new: Parameters, reset_angle: bool = False) -> np.ndarray:
-    """Start state for the next point of a sweep: the previous end state, with the free rotation
-    (spec "The free rotation") reset: its speed set to the new parameters' drift-free value,
-    and its angle ψ brought back by whole turns when rb1 = rb2 and z1 = z2 (every angle then has
-    period 2π), or with ``reset_angle`` set to 0. The elastic coordinates (bearings, twists, δ)
-    are passed on unchanged.
-
-    Without the reset the free rotation carries, from point to point, the speed the eccentric
-    inertia terms give it at large amplitudes (measured: up to ~40 rad/s near ω = 650 rad/s),
-    and the angle then grows without bound along a long sweep. Within a point the same terms
-    still accelerate it, so ψ, the phase of the gears against the time-based excitations (e(t),
-    the torques), changes by a t²/2 per point: a history variable that depends on how long each
-    point ran, and that selects the attractor where several coexist (``benchmarks/bench_map.py
-    --reset-angle``).
-    """
-    dw = drift_free_speed(p_new) - rigid_coordinate(p_new, y_end, rates=True)
-    y = turn_free_rotation(p_new, y_end, 0.0, dw)
-    if reset_angle:
-        return turn_free_rotation(p_new, y, -rigid_coordinate(p_new, y, rates=False))
-    if p_new.rb1 == p_new.rb2 and p_new.z1 == p_new.z2:
-        k = round(rigid_coordinate(p_new, y, rates=False) / (2 * math.pi))
-        return turn_free_rotation(p_new, y, -2 * math.pi * k)
-    return y
-
-
 def start_state(p: Parameters, kind: str) -> np.ndarray | None:
     """The start state of ``kind`` (:data:`cosim.assumptions.INITIAL_STATES`): None for
     "equilibrium" (the spec's start, the FMU's init_mode 0); "undeformed": all displacements and
@@ -459,7 +414,7 @@ def classify(r: PointResult, st: Settings) -> dict:
     the first to the last Poincaré instant (the FMU's extremes outputs), the sample fractions
     over the window.
     """
-    from cosim.analysis import classify_motion, impact_class
+    from cosim.analysis import classify_motion, impact_class, measure_motion
     from cosim.analysis.gearbox import gearbox_period_map, observables
 
     p = r.params
@@ -467,7 +422,8 @@ def classify(r: PointResult, st: Settings) -> dict:
     size = np.ptp(observables(p, r.t, r.Yw), axis=0)  # one attractor size per observable
     out: dict = {}
     try:
-        mo = classify_motion(PO, size=size, tol=st.tol, observable=PO[:, 0])
+        measured = measure_motion(PO, size=size, tol=st.tol, observable=PO[:, 0])  # (once: the LLE adds none)
+        mo = classify_motion(PO, size=size, tol=st.tol, observable=PO[:, 0], measured=measured)
         if mo.n is None and st.lle_periods > 0:
             from cosim.analysis import largest_lyapunov
 
@@ -480,7 +436,8 @@ def classify(r: PointResult, st: Settings) -> dict:
                 n_align=n_align, reference=ref, stop_above=st.lle_stop or None,
             )
             mo = classify_motion(
-                PO, size=size, tol=st.tol, observable=PO[:, 0], lle=ly.lle, lle_per_period=ly.lle_per_period
+                PO, size=size, tol=st.tol, observable=PO[:, 0], lle=ly.lle, lle_per_period=ly.lle_per_period,
+                measured=measured,
             )
         out.update(
             motion=mo.cls,

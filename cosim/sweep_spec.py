@@ -12,7 +12,7 @@ converted at the edge by :func:`axis_values`. Two kinds of sweep, one definition
   the grid gains a leading ``branch`` dimension (``branches``, default up and down); every row
   of the other axes and every branch visits the continued axis in increasing ("up") or
   decreasing ("down") order, each point starting from the previous point's end state
-  (:func:`cosim.studies.continue_state`, transient ``Settings.t_transient_cont``), so that jumps
+  (:func:`cosim.free_rotation.continue_state`, transient ``Settings.t_transient_cont``), so that jumps
   and coexisting branches show. The parallel unit is a *chunk*: each row's branch is split into
   ``n_chunks`` contiguous pieces of about equal cost (:func:`point_cost`), whose first point
   starts at the equilibrium with ``Settings.t_transient``.

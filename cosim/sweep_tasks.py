@@ -2,7 +2,7 @@
 
 :func:`run_task` runs the points of one :class:`cosim.sweep_spec.Task` on this process's runner
 (:func:`runner`: one FMU instance, made once, reset for every point). A continued task starts
-each point after the first from its predecessor's end state (:func:`cosim.studies.continue_state`,
+each point after the first from its predecessor's end state (:func:`cosim.free_rotation.continue_state`,
 transient ``Settings.t_transient_cont``); the first from the equilibrium (``Settings.t_transient``)
 or, when a chunk resumes in its middle, from the stored predecessor's end state. A point that
 fails (a diverging FMU, a parameter the model refuses) gives a record with ``status = "failed"``
@@ -26,8 +26,9 @@ import numpy as np
 
 from gearbox_fmu.parameters import Parameters
 
+from .free_rotation import continue_state
 from .settle import run_settled
-from .studies import PointResult, PointRunner, Settings, classify, continue_state, make_runner, start_state
+from .studies import PointResult, PointRunner, Settings, classify, make_runner, start_state
 from .sweep_spec import Task
 
 _RUNNER: PointRunner | None = None

@@ -145,6 +145,34 @@ def test_two_incommensurate_frequencies_quasi_periodic():
     assert 0.8 < m.d2 < 1.2  # the points fill a closed curve
 
 
+
+def test_measured_indicators_give_the_same_class_as_measuring_again():
+    """classify_motion with ``measured`` (the studies' second call, with the LLE) decides on the
+    same indicators it would measure itself: periodic, quasi-periodic and chaotic series."""
+    from cosim.analysis import measure_motion
+
+    rng = np.random.default_rng(3)
+    th = math.sqrt(2) * 2 * math.pi * np.arange(1, 301)
+    x = [0.0]
+    for _ in range(299):
+        x.append(1 - 1.4 * x[-1] ** 2 + 0.3 * (x[-2] if len(x) > 1 else 0.0))  # Hénon
+    series = {
+        "1T": np.column_stack([np.full(300, 0.3), np.full(300, -0.2)]) + 1e-9 * rng.normal(size=(300, 2)),
+        "qp": np.column_stack([np.sin(th), np.cos(th)]),
+        "chaos": np.column_stack([x, np.roll(x, 1)]),
+    }
+    for name, P in series.items():
+        for lle in (None, -0.5, 0.004, 0.03, 0.9):
+            kw = {} if lle is None else {"lle": lle / 0.1, "lle_per_period": lle}
+            a = classify_motion(P, size=1.0, **kw)
+            b = classify_motion(P, size=1.0, measured=measure_motion(P, size=1.0), **kw)
+            assert (a.cls, a.n, a.n_clusters, a.k01, a.d2, a.reason, a.drift) == (
+                b.cls, b.n, b.n_clusters, b.k01, b.d2, b.reason, b.drift), (name, lle)
+    # and it decides on what it is given: the chaotic series with the periodic one's indicators
+    given = measure_motion(series["1T"], size=1.0)
+    assert classify_motion(series["chaos"], size=1.0, measured=given).cls == "1T"
+
+
 def test_zero_one_test_periodic_and_random():
     j = np.arange(2000)
     assert abs(zero_one_test(np.sin(0.7 * j) + 0.3 * np.cos(2.1 * j)).K) < 0.1

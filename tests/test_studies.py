@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.studies import FMURunner, LibraryRunner, Settings, continue_state, point_params
+from cosim.free_rotation import continue_state
+from cosim.studies import FMURunner, LibraryRunner, Settings, point_params
 from cosim.sweep import sweep
 from cosim.sweep_spec import chunks
 from gearbox_fmu.parameters import Parameters
@@ -119,6 +120,25 @@ def test_tdr_continuation_sets_the_new_drift_free_speed_and_wraps_the_angle():
     assert abs(psi_dot - (-(500.0 - 300.0) / (p0.omega1 * J))) < 1e-12
     np.testing.assert_allclose(_elastic(p1, y1), _elastic(p1, y), rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(y1[[0, 3, 6, 7]] - y[[0, 3, 6, 7]], -7 * 2 * np.pi, rtol=1e-12)
+
+
+def test_rigid_coordinates_of_rows_are_each_states_bit_for_bit():
+    """The rows' ψ and ψ̇ (the studies' clock fits them) are the single-state function's numbers,
+    also for the strided slices of the Poincaré records (a row of a column-major copy sums its
+    dot product in another order)."""
+    from cosim.free_rotation import rigid_coordinate, rigid_coordinates
+
+    p = Parameters(omega1=321.0, rb2=Parameters().rb2 * 1.3)
+    rng = np.random.default_rng(0)
+    Y = (rng.normal(size=(300, 20)) * 10 ** rng.uniform(-4, 2, (300, 20)))[:, :16]  # as r.P[:, :16]
+    for rates in (False, True):
+        one = np.array([rigid_coordinate(p, y, rates=rates) for y in Y])
+        assert np.array_equal(rigid_coordinates(p, Y, rates=rates), one)
+        # and the formula itself, independent of the code under test
+        n = p.rb1 / p.rb2
+        w = np.array([p.Jd, p.J1 + p.m1 * p.rho1**2, (p.J2 + p.m2 * p.rho2**2) * n, p.Jg * n])
+        q = Y[:, [8, 11, 14, 15] if rates else [0, 3, 6, 7]]
+        np.testing.assert_allclose(one, q @ w / (w[0] + w[1] + n * (w[2] + w[3])), rtol=1e-12, atol=1e-18)
 
 
 def test_fmu_point_from_a_given_state_follows_the_library(fmu_path):

@@ -324,8 +324,9 @@ def test_a_settled_point_stops_early_and_keeps_its_class(fmu_path):
     """A settled periodic orbit stops after the first block and records 16 periods; a continued
     point has the class of the fixed transient; a chaotic one runs to the cap and keeps the full
     count."""
+    from cosim.free_rotation import continue_state
     from cosim.settle import SAMPLED, run_settled
-    from cosim.studies import FMURunner, classify, continue_state
+    from cosim.studies import FMURunner, classify
     from gearbox_fmu.parameters import Parameters
 
     r = FMURunner(fmu_path)
@@ -424,8 +425,9 @@ def test_a_chaotic_transient_ends_at_the_chaos_check(fmu_path):
     its transient after the first block and records the full count with the class of the capped
     transient; the check says no on a periodic orbit and on a contracting transient, and a
     settled point never runs it."""
+    from cosim.free_rotation import continue_state
     from cosim.settle import SAMPLED, chaotic, run_settled
-    from cosim.studies import FMURunner, continue_state
+    from cosim.studies import FMURunner
     from gearbox_fmu.parameters import Parameters
 
     lle = dataclasses.replace(SETTLE, lle_periods=100, lle_on_record=True)
@@ -459,8 +461,9 @@ def test_an_extrapolated_transient_settles_sooner_and_a_missed_jump_changes_noth
     a chaotic point the jump (if tried) does not settle, is undone, and the Poincaré record is
     the one without extrapolation."""
     from cosim import settle
+    from cosim.free_rotation import continue_state
     from cosim.settle import run_settled
-    from cosim.studies import FMURunner, classify, continue_state
+    from cosim.studies import FMURunner, classify
     from gearbox_fmu.parameters import Parameters
 
     fast = dataclasses.replace(SETTLE, extrapolate=True, settle_tol=1e-3)
@@ -526,7 +529,8 @@ def test_the_map_settings_stand_for_the_full_studies():
 def test_later_settings_fields_at_their_default_leave_the_hash_alone():
     """Stores written before ``mesh_steps`` and ``reset_angle`` existed still open: at their
     defaults those fields are not in the definition; set, they are, and the hash changes."""
-    from cosim.studies import LATER_FIELDS, continue_state, rigid_coordinate
+    from cosim.free_rotation import continue_state, rigid_coordinate
+    from cosim.studies import LATER_FIELDS
     from gearbox_fmu.parameters import Parameters
 
     base = SweepSpec({"omega1": (300.0, 310.0)}, settings=Settings())
@@ -575,8 +579,9 @@ def test_the_studies_clock_moves_only_the_free_rotation():
     """advance_free_rotation extrapolates ψ at the Poincaré instants by its fitted quadratic and
     moves the angle and speed along the rigid mode only; a settled continued point with
     ``study_clock`` keeps its classes and hands on a turned free rotation."""
-    from cosim.settle import advance_free_rotation, run_settled
-    from cosim.studies import FMURunner, continue_state, rigid_coordinate
+    from cosim.free_rotation import advance_free_rotation, continue_state, rigid_coordinate
+    from cosim.settle import run_settled
+    from cosim.studies import FMURunner
     from gearbox_fmu.model import rigid_mode_speeds
     from gearbox_fmu.parameters import Parameters
 

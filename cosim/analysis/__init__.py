@@ -10,7 +10,7 @@ imported here, so the rest needs no model).
 
 from .chaos import Lyapunov, ZeroOne, largest_lyapunov, zero_one_test
 from .impact import CONTACT_CLASSES, PAPER_CLASSES, Impact, impact_class
-from .motion import MotionIndicators, classify_motion
+from .motion import MotionIndicators, classify_motion, measure_motion
 from .poincare import (
                        Bifurcation,
                        PoincarePeriod,
@@ -22,6 +22,7 @@ from .poincare import (
 from .spectra import Peak, Spectrum, Waterfall, amplitude_spectrum, label_frequency, waterfall_spectra
 
 __all__ = ["Lyapunov", "ZeroOne", "largest_lyapunov", "zero_one_test", "CONTACT_CLASSES", "PAPER_CLASSES",
-           "Impact", "impact_class", "MotionIndicators", "classify_motion", "Bifurcation", "PoincarePeriod",
+           "Impact", "impact_class", "MotionIndicators", "classify_motion", "measure_motion", "Bifurcation",
+           "PoincarePeriod",
            "attractor_size", "correlation_dimension", "poincare_period", "poincare_section", "Peak",
            "Spectrum", "Waterfall", "amplitude_spectrum", "label_frequency", "waterfall_spectra"]

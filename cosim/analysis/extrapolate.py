@@ -18,6 +18,7 @@ the fixed point only of a contracting, well-fitted map (:meth:`LinearFit.fixed_p
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,15 +48,22 @@ class Extrapolation(_Multipliers):
 
 @dataclass(frozen=True)
 class LinearFit(_Multipliers):
-    """The linear map fitted to a sequence of iterates (:func:`fit`), before its fixed point."""
+    """The linear map fitted to a sequence of iterates (:func:`fit`), before its fixed point;
+    its multipliers are computed when first asked for (a caller may reject the fit on its
+    residual first)."""
 
     X: np.ndarray  # the iterates (rows)
     V: np.ndarray  # the differences' leading left singular vectors (d × rank)
     a: np.ndarray  # the differences in those coordinates (rank × m)
     A: np.ndarray  # the fitted map (rank × rank)
-    multipliers: np.ndarray  # its eigenvalues (|·| descending)
     residual: float  # as Extrapolation's
     rank: int
+
+    @functools.cached_property
+    def multipliers(self) -> np.ndarray:  # type: ignore[override]
+        """The eigenvalues of A (|·| descending)."""
+        mu = np.linalg.eigvals(self.A)
+        return mu[np.argsort(-np.abs(mu))]
 
     def fixed_point(self) -> Extrapolation:
         """The fixed point of the fitted map; ValueError for a multiplier at 1 (none)."""
@@ -82,7 +90,7 @@ def fit(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> LinearFi
     m = U.shape[1]
     V, s, _ = np.linalg.svd(U, full_matrices=False)
     if not s[0] > 0:  # already a fixed point
-        return LinearFit(X, V[:, :0], np.zeros((0, m)), np.zeros((0, 0)), np.zeros(0), 0.0, 0)
+        return LinearFit(X, V[:, :0], np.zeros((0, m)), np.zeros((0, 0)), 0.0, 0)
     r = int(np.sum(s > rcond * s[0])) if rank is None else int(rank)
     r = max(1, min(r, m - 2, V.shape[1]))
     Vr = V[:, :r]
@@ -90,9 +98,7 @@ def fit(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> LinearFi
     A = a[:, 1:] @ np.linalg.pinv(a[:, :-1])
     res_fit = a[:, 1:] - A @ a[:, :-1]
     res = float(np.linalg.norm(res_fit) / max(np.linalg.norm(a[:, 1:]), np.finfo(float).tiny))
-    mu = np.linalg.eigvals(A)
-    mu = mu[np.argsort(-np.abs(mu))]
-    return LinearFit(X, Vr, a, A, mu, res, r)
+    return LinearFit(X, Vr, a, A, res, r)
 
 
 def extrapolate(X: np.ndarray, rank: int | None = None, rcond: float = 1e-3) -> Extrapolation:

@@ -32,7 +32,7 @@ import numpy as np
 from .chaos import zero_one_test
 from .poincare import correlation_dimension, poincare_period
 
-__all__ = ["MotionIndicators", "classify_motion", "MOTION_CLASSES"]
+__all__ = ["MotionIndicators", "classify_motion", "measure_motion", "MOTION_CLASSES"]
 
 MOTION_CLASSES = ("nT", "quasi-periodic", "chaotic")
 
@@ -59,22 +59,34 @@ class MotionIndicators:
         return self.n is not None
 
 
+def measure_motion(P: np.ndarray, *, size: float | None = None, tol: float = 1e-2, n_max: int = 32,
+                   observable: np.ndarray | None = None, seed: int = 0) -> tuple:
+    """The indicators of :func:`classify_motion` that the LLE does not enter: the period test
+    (``poincare_period``), K of the 0-1 test (NaN below 100 points) and the correlation dimension
+    d2, for a second call with the LLE (its ``measured``) on the same series and settings."""
+    P = np.asarray(P, float).reshape(len(P), -1)
+    per = poincare_period(P, tol=tol, n_max=n_max, size=size)
+    phi = P[:, 0] if observable is None else np.asarray(observable, float).ravel()
+    k01 = zero_one_test(phi, seed=seed).K if len(phi) >= 100 else float("nan")
+    return per, k01, correlation_dimension(P)
+
+
 def classify_motion(P: np.ndarray, *, size: float | None = None, tol: float = 1e-2, n_max: int = 32,
                     lle: float | None = None, lle_per_period: float | None = None,
                     observable: np.ndarray | None = None, lle_threshold: float = 0.01,
-                    k_threshold: float = 0.5, seed: int = 0) -> MotionIndicators:
+                    k_threshold: float = 0.5, seed: int = 0,
+                    measured: tuple | None = None) -> MotionIndicators:
     """Classify the Poincaré series P (N or N×d, transient removed) with the rule of this module.
 
     ``size``: attractor size the tolerance refers to (see ``poincare_period``); ``lle`` /
     ``lle_per_period``: the measured exponent (per time unit / per period; give at least the
     per-period one to use it); ``observable``: the scalar series for the 0-1 test (default P's
-    first column); ``lle_threshold`` is per period.
+    first column); ``lle_threshold`` is per period; ``measured``: :func:`measure_motion` of the
+    same P, size, tol, n_max, observable and seed, taken instead of measuring again.
     """
     P = np.asarray(P, float).reshape(len(P), -1)
-    per = poincare_period(P, tol=tol, n_max=n_max, size=size)
-    phi = P[:, 0] if observable is None else np.asarray(observable, float).ravel()
-    k01 = zero_one_test(phi, seed=seed).K if len(phi) >= 100 else float("nan")
-    d2 = correlation_dimension(P)
+    per, k01, d2 = measured or measure_motion(P, size=size, tol=tol, n_max=n_max, observable=observable,
+                                              seed=seed)
     lpp = lle_per_period
     if lpp is None and lle is not None:
         raise ValueError("give lle_per_period (the threshold is per period)")
