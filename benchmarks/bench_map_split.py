@@ -15,12 +15,13 @@ Three measurements, all in this process, on this machine, in the same run:
 2b. **The kernel's floor**: a bare RK4 loop over the same right-hand side, in registers (no crossing test,
    no tables, no memo, the time terms from libm at every stage) against the integrator, at
    60 rad/s (no crossings) and the maps' step, best of 7: how much of a step is bookkeeping.
-3. **One row**: the up branch of the (ω, e_r) map's Table-1 row (200 points, the map's
-   settings) run in this process, with the time of the FMU runs, the classification, its LLE and
-   the extrapolation fits summed; the kernel's share estimated from (1) and each point's
-   simulated time.
+3. **One row**: the up branch of a map row (``--row``, default the (ω, e_r) map's Table-1 row;
+   200 points, the map's settings) run in this process, with the time of the FMU runs (their step
+   loops, the loops' start and the steps in compiled code: the time of a run outside its FMI step
+   calls, per run), the classification, its LLE and the extrapolation fits summed; the
+   kernel's share estimated from (1) and each point's simulated time.
 
-    .venv/bin/python benchmarks/bench_map_split.py [--points 200]
+    .venv/bin/python benchmarks/bench_map_split.py [--points 200] [--row omega-Tdr:600]
 """
 
 from __future__ import annotations
@@ -141,8 +142,11 @@ def fmi_costs() -> tuple[float, float, float]:
         r.close()
 
 
-def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
-    """Seconds per part over the up branch of the Table-1 row, points, total, the records."""
+def row_split(n_points: int, preset: str = "omega-er",
+              value: float = 30e-6) -> tuple[dict[str, float], int, float, list, int]:
+    """Seconds per part over the up branch of one map row (``preset``'s second axis at ``value``;
+    default the Table-1 row), points, total, the records, the FMU runs."""
+    import cosim.algorithm as algorithm
     import cosim.analysis as analysis
     import cosim.settle as settle
     from cosim.maps import PRESETS
@@ -167,22 +171,37 @@ def row_split(n_points: int) -> tuple[dict[str, float], int, float, list]:
         acc[key] = 0.0  # (printed in this order)
 
     timed(FMURunner, "run_point", "FMU runs (kernel + FMI)")
+    timed(algorithm.Loop, "run", "  the step loops")  # the first FMI step (often long), then compiled
+    timed(algorithm.Loop, "_start", "    their start (reset, parameters, init)")
+    timed(algorithm, "run_rest", "    the steps after the first, compiled")
     timed(settle, "classify", "classification (incl. its LLE)")
     timed(settle, "chaotic", "chaos checks (an LLE each)")
     timed(analysis, "largest_lyapunov", "  the LLE in those two")
     timed(settle, "jump", "extrapolation fits")
     try:
-        full = PRESETS["omega-er"]()
-        spec = dataclasses.replace(full, axes={"omega1": full.axes["omega1"][:n_points], "er": (30e-6,)})
+        full = PRESETS[preset]()
+        second = full.names[1]
+        spec = dataclasses.replace(full, axes={"omega1": full.axes["omega1"][:n_points], second: (value,)})
         tasks = [t for t in spec.tasks(set()) if t.labels[0] == "up"]
         recs: list = []
         run_task(tasks[0], lambda r: None)  # warm: imports, the FMU instance, compiled kernels
         recs.clear()
+        runs = FMURunner.run_point
+        n_runs = [0]
+
+        def counted(*a, **k):
+            n_runs[0] += 1
+            return runs(*a, **k)
+
+        FMURunner.run_point = counted
         t0 = time.perf_counter()
         acc.update(dict.fromkeys(acc, 0.0))
-        for t in tasks:
-            run_task(t, recs.append)
-        return dict(acc), len(recs), time.perf_counter() - t0, recs
+        try:
+            for t in tasks:
+                run_task(t, recs.append)
+        finally:
+            FMURunner.run_point = runs
+        return dict(acc), len(recs), time.perf_counter() - t0, recs, n_runs[0]
     finally:
         for owner, name, f in saved:
             setattr(owner, name, f)
@@ -195,7 +214,10 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--points", type=int, default=200, help="speeds of the row (from 50 rad/s up)")
+    ap.add_argument("--row", default="omega-er:30e-6",
+                    help="PRESET:VALUE, the map row of part 3 (default: Table 1's e_r; e.g. omega-Tdr:600)")
     a = ap.parse_args()
+    preset, value = a.row.split(":")
     print(f"cpu_count {os.cpu_count()}; load {os.getloadavg()[0]:.1f}")
     fits = {}
     for name, st in (("maps' step", MAP_SETTINGS), ("studies' 2e-5 s", study_settings())):
@@ -216,7 +238,7 @@ def main() -> None:
           "state, initialisation, 2 periods)")
     print(f"  the same steps in the Python loop (a second observer): {per_step_py * 1e6:.1f} µs per "
           f"communication step, {per_step_py / per_step:.1f}x the compiled steps' (cosim.fast_steps)")
-    acc, n, total, recs = row_split(a.points)
+    acc, n, total, recs, n_runs = row_split(a.points, preset, float(value))
     w = np.array([r["params"]["omega1"] for r in recs])
     T = 2 * np.pi / w
     n_tr = np.array([max(r.get("n_transient", 0), 0) for r in recs])
@@ -226,11 +248,15 @@ def main() -> None:
     ws, ts = np.array([r[0] for r in fits["maps' step"]]), np.array([r[3] for r in fits["maps' step"]])
     rate = np.interp(w, ws, ts)  # s per simulated s at each point's speed
     k_runs, k_lle = float(np.sum((n_tr + n_rec) * T * rate)), float(np.sum(lle * T * rate))
-    print(f"the up branch of the Table-1 row: {n} points in {total:.2f} s "
-          f"({total / n * 1e3:.1f} ms per point, {sim.mean():.2f} s simulated per point)")
+    print(f"the up branch of the {a.row} row: {n} points in {total:.2f} s "
+          f"({total / n * 1e3:.1f} ms per point, {sim.mean():.2f} s simulated per point, "
+          f"{n_runs / n:.2f} FMU runs a point)")
     for k, v in acc.items():
-        print(f"  {k:<30s} {v / n * 1e3:6.1f} ms per point ({v / total:.0%})")
+        print(f"  {k:<44s} {v / n * 1e3:6.1f} ms per point ({v / total:.0%})")
     fmu = acc.get("FMU runs (kernel + FMI)", 0.0)
+    steps = acc["  the step loops"] - acc["    their start (reset, parameters, init)"]
+    print(f"  an FMU run's time outside its FMI step calls (start, the loop, the record): "
+          f"{(fmu - steps) / n_runs * 1e3:.2f} ms a run, {(fmu - steps) / total:.0%} of the row")
     rest = fmu - k_runs
     print(f"  estimated from the kernel's rates x simulated time: the kernel in the FMU runs "
           f"{k_runs / n * 1e3:.1f} ms per point ({k_runs / total:.0%}), FMI and harness "
