@@ -26,6 +26,7 @@ def _weights(p: Parameters) -> tuple[np.ndarray, float]:
     n = p.rb1 / p.rb2
     J = np.array([p.Jd, p.J1 + p.m1 * p.rho1**2, p.J2 + p.m2 * p.rho2**2, p.Jg])
     w = J * np.array([1.0, 1.0, n, n])
+    w.setflags(write=False)  # (shared by every call)
     return w, w @ np.array([1.0, 1.0, n, n])
 
 

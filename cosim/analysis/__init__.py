@@ -23,6 +23,5 @@ from .spectra import Peak, Spectrum, Waterfall, amplitude_spectrum, label_freque
 
 __all__ = ["Lyapunov", "ZeroOne", "largest_lyapunov", "zero_one_test", "CONTACT_CLASSES", "PAPER_CLASSES",
            "Impact", "impact_class", "MotionIndicators", "classify_motion", "measure_motion", "Bifurcation",
-           "PoincarePeriod",
-           "attractor_size", "correlation_dimension", "poincare_period", "poincare_section", "Peak",
-           "Spectrum", "Waterfall", "amplitude_spectrum", "label_frequency", "waterfall_spectra"]
+           "PoincarePeriod", "attractor_size", "correlation_dimension", "poincare_period", "poincare_section",
+           "Peak", "Spectrum", "Waterfall", "amplitude_spectrum", "label_frequency", "waterfall_spectra"]

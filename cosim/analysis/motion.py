@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .chaos import zero_one_test
-from .poincare import correlation_dimension, poincare_period
+from .poincare import PoincarePeriod, correlation_dimension, poincare_period
 
 __all__ = ["MotionIndicators", "classify_motion", "measure_motion", "MOTION_CLASSES"]
 
@@ -60,7 +60,8 @@ class MotionIndicators:
 
 
 def measure_motion(P: np.ndarray, *, size: float | None = None, tol: float = 1e-2, n_max: int = 32,
-                   observable: np.ndarray | None = None, seed: int = 0) -> tuple:
+                   observable: np.ndarray | None = None,
+                   seed: int = 0) -> tuple[PoincarePeriod, float, float]:
     """The indicators of :func:`classify_motion` that the LLE does not enter: the period test
     (``poincare_period``), K of the 0-1 test (NaN below 100 points) and the correlation dimension
     d2, for a second call with the LLE (its ``measured``) on the same series and settings."""
@@ -75,7 +76,7 @@ def classify_motion(P: np.ndarray, *, size: float | None = None, tol: float = 1e
                     lle: float | None = None, lle_per_period: float | None = None,
                     observable: np.ndarray | None = None, lle_threshold: float = 0.01,
                     k_threshold: float = 0.5, seed: int = 0,
-                    measured: tuple | None = None) -> MotionIndicators:
+                    measured: tuple[PoincarePeriod, float, float] | None = None) -> MotionIndicators:
     """Classify the Poincaré series P (N or N×d, transient removed) with the rule of this module.
 
     ``size``: attractor size the tolerance refers to (see ``poincare_period``); ``lle`` /
