@@ -154,6 +154,7 @@ def row_split(n_points: int, preset: str = "omega-er",
     from cosim.sweep_tasks import run_task
 
     acc: dict[str, float] = {}
+    calls: dict[str, int] = {}
     saved = []
 
     def timed(owner, name: str, key: str) -> None:
@@ -166,9 +167,11 @@ def row_split(n_points: int, preset: str = "omega-er",
                 return f(*a, **k)
             finally:
                 acc[key] += time.perf_counter() - t0
+                calls[key] += 1
 
         setattr(owner, name, g)
         acc[key] = 0.0  # (printed in this order)
+        calls[key] = 0
 
     timed(FMURunner, "run_point", "FMU runs (kernel + FMI)")
     timed(algorithm.Loop, "run", "  the step loops")  # the first FMI step (often long), then compiled
@@ -186,22 +189,12 @@ def row_split(n_points: int, preset: str = "omega-er",
         recs: list = []
         run_task(tasks[0], lambda r: None)  # warm: imports, the FMU instance, compiled kernels
         recs.clear()
-        runs = FMURunner.run_point
-        n_runs = [0]
-
-        def counted(*a, **k):
-            n_runs[0] += 1
-            return runs(*a, **k)
-
-        FMURunner.run_point = counted
         t0 = time.perf_counter()
         acc.update(dict.fromkeys(acc, 0.0))
-        try:
-            for t in tasks:
-                run_task(t, recs.append)
-        finally:
-            FMURunner.run_point = runs
-        return dict(acc), len(recs), time.perf_counter() - t0, recs, n_runs[0]
+        calls.update(dict.fromkeys(calls, 0))
+        for t in tasks:
+            run_task(t, recs.append)
+        return dict(acc), len(recs), time.perf_counter() - t0, recs, calls["FMU runs (kernel + FMI)"]
     finally:
         for owner, name, f in saved:
             setattr(owner, name, f)

@@ -145,7 +145,6 @@ def test_two_incommensurate_frequencies_quasi_periodic():
     assert 0.8 < m.d2 < 1.2  # the points fill a closed curve
 
 
-
 def test_measured_indicators_give_the_same_class_as_measuring_again():
     """classify_motion with ``measured`` (the studies' second call, with the LLE) decides on the
     same indicators it would measure itself: periodic, quasi-periodic and chaotic series."""
