@@ -6,7 +6,9 @@ resumable store, then in the same run and on the same workers:
 
 - the Fig. 7 sweep at the map's speeds (the 1-D up/down continuation of the studies, fixed 3 s
   transients and 100 Poincaré periods: the Table 1 row of the map, by the studies' method), and
-  the share of points where the map's motion and impact classes equal the study's (both branches);
+  the share of points where the map's motion and impact classes equal the study's (both branches),
+  in all and split by coexistence (:func:`cosim.map_agreement.agreement_by_coexistence`: at the
+  speeds where neither sweep's up and down branches differ, where both do, where only one does);
 - the Fig. 7 sweep again with a 0.1 s longer transient: how far the reference reproduces itself
   where attractors coexist (the ceiling of any agreement with it), and the map's agreement at
   the points where the reference keeps its classes;
@@ -45,16 +47,6 @@ def lle_periods(lle: np.ndarray, n_rec: np.ndarray) -> np.ndarray:
     return np.isfinite(lle) * np.maximum(np.asarray(n_rec) - 1, 0)
 
 
-def class_agreement(a, b, where=None) -> str:
-    """Shares of points where the sweep Datasets ``a`` and ``b`` have equal motion and impact
-    classes (over ``where``, a mask of their points, if given)."""
-    sm = a.motion.values == b.motion.values
-    si = a.impact.values == b.impact.values
-    if where is not None:
-        sm, si = sm[where], si[where]
-    return f"motion {sm.mean():.1%}, impact {si.mean():.1%}, both {(sm & si).mean():.1%} of {sm.size} points"
-
-
 def simulated_work(ds) -> dict[str, float]:
     """Simulated seconds per point of a map store: transient, Poincaré record, LLE neighbour (the
     LLE along the record integrates the neighbour over the record), and the floor the
@@ -76,6 +68,7 @@ def simulated_work(ds) -> dict[str, float]:
 
 
 def main() -> None:
+    from cosim.map_agreement import agreement, coexistence_summary
     from cosim.maps import FULL_SHAPE, PRESETS
     from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
@@ -154,19 +147,20 @@ def main() -> None:
         print(f"Fig. 7 sweep at the map's {len(full.axes[xname])} speeds (fixed 3 s transients): "
               f"{t7:.1f} s wall; {per_fig7 * 1e3:.1f} ms per point")
         print(f"classes at the shared points ({yname} = {y_all[i_ref]:g}, both branches): "
-              f"{class_agreement(row, st)} (goal >= 98 %)")
+              f"{agreement(row, st)} (goal >= 98 %)")
+        print(coexistence_summary(row, st))
         if a.self_check:  # how reproducible the reference is: the same sweep, a 0.1 s longer transient
             other = dataclasses.replace(fixed, t_transient_cont=fixed.t_transient_cont + 0.1)
             ref2 = dataclasses.replace(ref, settings=other)
             s2 = run_sweep(ref2, Path(tmp.name) / "fig7-self", scheduler=a.scheduler, workers=a.workers,
                            desc="Fig. 7 sweep, transient + 0.1 s").result().ds
             print(f"the Fig. 7 sweep against itself with a {other.t_transient_cont:g} s transient: "
-                  f"{class_agreement(s2, st)} (the reference's own reproducibility: a ceiling for the map's "
+                  f"{agreement(s2, st)} (the reference's own reproducibility: a ceiling for the map's "
                   "agreement)")
             # points whose classes the reference keeps when its history changes
             robust = (s2.motion.values == st.motion.values) & (s2.impact.values == st.impact.values)
             print(f"where the reference keeps its classes with the longer transient: map "
-                  f"{class_agreement(row, st, robust)}; at the other {(~robust).sum()}: motion "
+                  f"{agreement(row, st, robust)}; at the other {(~robust).sum()}: motion "
                   f"{same_m[~robust].mean():.1%}")
         up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
         print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")

@@ -3,11 +3,12 @@
 For each row value given (of the map's second axis), runs the 1-D continuation sweep along ω at
 the map's speeds with the studies' settings (:func:`cosim.maps.study_settings`: fixed 3 s
 transients, 100 Poincaré periods, the studies' step; same chunks, both branches) and prints the
-share of points where the map's motion and impact classes equal the sweep's. The Table-1 row
+share of points where the map's motion and impact classes equal the sweep's, in all and split by
+coexistence (:func:`cosim.map_agreement.agreement_by_coexistence`). The Table-1 row
 is what ``bench_map.py`` checks; other rows show whether the agreement holds away from it.
 
     .venv/bin/python benchmarks/bench_map_rows.py results/maps/omega-er --rows 20e-6 300e-6
-        [--preset omega-er] [--workers 2] [--t-transient 3 6]
+        [--preset omega-er] [--workers 2] [--t-transient 3 6] [--figure docs/map_agreement.png]
 
 ``--t-transient``: the studies' sweep once per continued transient given (s; default: the studies'
 own 3 s), each against the map, the sweeps against each other, and the map against the longest
@@ -30,8 +31,7 @@ import numpy as np
 def main() -> None:
     import json
 
-    from bench_map import class_agreement
-
+    from cosim.map_agreement import agreement, coexistence_summary, plot_row_agreement
     from cosim.maps import PRESETS, study_row
     from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
@@ -44,6 +44,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--t-transient", type=float, nargs="+", default=None, metavar="S",
                     help="continued transients of the studies' sweeps (s; default: the studies' own)")
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="PNG of the first row's classes along ω: the map's and each sweep's branches")
     a = ap.parse_args()
     if a.t_transient is not None and not all(0 < t < 100 for t in a.t_transient):
         raise SystemExit(f"--t-transient {a.t_transient}: each must be in (0, 100) s")
@@ -70,14 +72,19 @@ def main() -> None:
                               desc=f"studies' sweep, {yname}={y:g}, {t_ref:g} s").result().ds
                 refs[t_ref] = d
                 print(f"{yname} = {y:g}, the studies' sweep with {t_ref:g} s continued transients: "
-                      f"{class_agreement(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
+                      f"{agreement(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
+                print(coexistence_summary(row, d))
             for (ta, da), (tb, db) in itertools.combinations(refs.items(), 2):
-                print(f"  the {ta:g} s and the {tb:g} s sweeps against each other: {class_agreement(da, db)}")
+                print(f"  the {ta:g} s and the {tb:g} s sweeps against each other: {agreement(da, db)}")
+                print(coexistence_summary(da, db, (f"the {ta:g} s sweep", f"the {tb:g} s sweep")))
             if len(refs) > 1:
                 first = next(iter(refs.values())).motion.values
                 same = np.logical_and.reduce([d.motion.values == first for d in refs.values()])
                 print(f"  where all {len(refs)} sweeps have the same motion class ({same.sum()} of "
-                      f"{same.size} points): the map {class_agreement(row, refs[max(refs)], same)}")
+                      f"{same.size} points): the map {agreement(row, refs[max(refs)], same)}")
+            if a.figure and i == 0:
+                strips = {"the map": row} | {f"the studies' {t:g} s sweep": d for t, d in refs.items()}
+                print(f"wrote {plot_row_agreement(strips, a.figure)}")
 
 
 if __name__ == "__main__":

@@ -168,7 +168,8 @@ def axis_display(ds, name: str) -> tuple[np.ndarray, str]:
     return ds[name].values / f, f"{desc} {name} [{UNIT_LABELS.get(unit, unit)}]"
 
 
-def _edges(v: np.ndarray) -> np.ndarray:
+def cell_edges(v: np.ndarray) -> np.ndarray:
+    """Edges of the cells centred on the sorted values ``v`` (for pcolormesh)."""
     if len(v) == 1:
         return np.array([v[0] - 0.5, v[0] + 0.5])
     m = 0.5 * (v[1:] + v[:-1])
@@ -230,7 +231,7 @@ def class_map(ds, var: str, ax=None, x: str | None = None, y: str | None = None,
     yv, yl = axis_display(ds, y)
     cmap = ListedColormap(colours)
     norm = BoundaryNorm(np.arange(len(classes) + 1) - 0.5, len(classes))
-    ax.pcolormesh(_edges(xv), _edges(yv), code, cmap=cmap, norm=norm, shading="flat")
+    ax.pcolormesh(cell_edges(xv), cell_edges(yv), code, cmap=cmap, norm=norm, shading="flat")
     ax.set_xlabel(xl)
     ax.set_ylabel(yl)
     ax.set_title(title, fontsize=9)
@@ -266,7 +267,7 @@ def cost_map(ds, ax=None, x: str | None = None, y: str | None = None):
     yv, yl = axis_display(ds, y)
     finite = cell[np.isfinite(cell) & (cell > 0)]
     norm = LogNorm(*np.percentile(finite, [1, 99.5])) if finite.size else None
-    m = ax.pcolormesh(_edges(xv), _edges(yv), cell, norm=norm, cmap="magma", shading="flat")
+    m = ax.pcolormesh(cell_edges(xv), cell_edges(yv), cell, norm=norm, cmap="magma", shading="flat")
     ax.figure.colorbar(m, ax=ax, label="worker time per grid cell [ms]" + (", both branches"
                                                                          if "branch" in wall.dims else ""))
     ax.set_xlabel(xl)
