@@ -32,7 +32,7 @@ def main() -> None:
     import json
 
     from cosim.map_agreement import agreement, coexistence_summary, plot_row_agreement
-    from cosim.maps import PRESETS, study_row
+    from cosim.maps import PRESETS, axis_display, study_row
     from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
     from cosim.sweep_result import SweepResult
@@ -84,7 +84,9 @@ def main() -> None:
                       f"{same.size} points): the map {agreement(row, refs[max(refs)], same)}")
             if a.figure and i == 0:
                 strips = {"the map": row} | {f"the studies' {t:g} s sweep": d for t, d in refs.items()}
-                print(f"wrote {plot_row_agreement(strips, a.figure)}")
+                yv, ylab = axis_display(row, yname)  # the row's value in the map's display unit
+                label = f"{yname} = {float(yv):.4g} {ylab.rsplit('[', 1)[1].rstrip(']')}"
+                print(f"wrote {plot_row_agreement(strips, a.figure, title=f'the {a.preset} map at {label}')}")
 
 
 if __name__ == "__main__":

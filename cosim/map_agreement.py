@@ -119,7 +119,7 @@ def plot_row_agreement(rows: dict[str, xr.Dataset], path: str | Path, title: str
     (the first of ``rows`` is the map's row, the second the reference it is compared with, any
     further ones other references), under them the speeds' coexistence group
     (:func:`agreement_by_coexistence` of the first two) and a tick where their classes differ on
-    a branch; written to ``path`` (PNG)."""
+    a branch; written to ``path`` (PNG); ``title`` goes before the figure's own."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -172,6 +172,7 @@ def plot_row_agreement(rows: dict[str, xr.Dataset], path: str | Path, title: str
                 for g in GROUPS if groups[g].n]
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, fontsize=7,
               frameon=False)
-    ax.set_title(title or f"{names[0]} against {names[1]}: motion equal at {groups['all'].motion:.1%} of "
-                 f"{groups['all'].n} points", fontsize=9)
+    g = groups["all"]
+    head = f"{names[0]} against {names[1]}: motion equal at {g.motion:.1%} of {g.n} points"
+    ax.set_title(f"{title}; {head}" if title else head, fontsize=9)
     return save_png(fig, path, dpi=130)
