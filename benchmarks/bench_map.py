@@ -40,11 +40,17 @@ from pathlib import Path
 import numpy as np
 
 
-def lle_periods(lle: np.ndarray, n_rec: np.ndarray) -> np.ndarray:
-    """Periods the LLE's neighbour integrates at each point (``lle`` finite: it was computed)
-    along a record of ``n_rec`` periods: all but the last; an upper bound with
-    ``Settings.lle_stop``, which may end it after 40 (the store does not keep the count)."""
-    return np.isfinite(lle) * np.maximum(np.asarray(n_rec) - 1, 0)
+def lle_periods(lle: np.ndarray, n_rec: np.ndarray, T: np.ndarray | None = None,
+                stop: float = 0.0) -> np.ndarray:
+    """Periods the LLE's neighbour integrates at each point (``lle`` [1/s] finite: it was computed)
+    along a record of ``n_rec`` periods: all but the last, an upper bound with
+    ``Settings.lle_stop`` (the store does not keep the count); with ``stop`` > 0 and the periods
+    ``T``, an estimate of the stop instead: 40 periods (20 aligning + 20 counted, the least before
+    it stops) where the exponent exceeds ``stop`` per period."""
+    n = np.isfinite(lle) * np.maximum(np.asarray(n_rec) - 1, 0)
+    if stop > 0 and T is not None:
+        n = np.where(np.isfinite(lle) & (lle * T > stop), np.minimum(n, 40), n)
+    return n
 
 
 def simulated_work(ds) -> dict[str, float]:

@@ -6,7 +6,8 @@ periodic points that did not settle (the studies' fixed cap and full record), an
 non-periodic ones (cap, full record and the LLE), with the mean time of each; and, of the
 continued points that settled, the share that needed more than 0.5, 1, 1.5, 2 and 2.5 s of
 transient: those a shorter cap than the studies' 3 s would have classified from a state that
-had not settled.
+had not settled; and, at the map's own worker time per simulated second, the wall time of the
+classification alone and of the least transient the settle test allows (:func:`least_work`).
 
     .venv/bin/python benchmarks/bench_map_costs.py results/maps/omega-er results/maps/omega-Tdr \
         --figure docs/map_costs.png
@@ -82,6 +83,44 @@ def figure(datasets: list, path: Path) -> Path:
     return save_png(fig, path)
 
 
+def least_work(ds) -> dict[str, float]:
+    """Seconds of wall time on ``GOAL_WORKERS`` workers at the map's own worker time per simulated
+    second (the LLE's neighbour counted as ``Settings.lle_stop`` would end it, an estimate:
+    :func:`bench_map.lle_periods`), for less simulated work than the map did:
+
+    - ``floor``: the classification alone, no transient (100 periods and the LLE at non-periodic
+      points, max(16, 8 n) at nT points);
+    - ``one block``: the floor, plus a transient of at most one block (``cosim.settle.SAMPLED``
+      periods) at every settled and every non-periodic point and, at the non-periodic ones, one
+      chaos check's neighbour; the other points keep their transients. No settled point can
+      stop sooner (the settle test and the jump's fit take one block), and no capped one;
+    - ``now``: the map's own work at the same rate (its computing time, without the start and the
+      consolidation).
+
+    Also ``rate``, the worker time per simulated second [s/s]."""
+    from bench_map import lle_periods
+
+    from cosim.settle import CHAOS_STATES, SAMPLED
+
+    ok = ds["status"].values == "ok"
+    T = ds["T"].values
+    n_tr = np.where(ds["n_transient"].values >= 0, ds["n_transient"].values, 0)
+    n_rec = np.where(ds["n_periods"].values >= 0, ds["n_periods"].values, 0)
+    stop = float(ds.attrs.get("settings.lle_stop", 0.0) or 0.0)
+    n_lle = lle_periods(ds["lle"].values, n_rec, T, stop)
+    periodic = ds["n"].values > 0
+    settled = ds["settled"].values > 0
+    short = settled | ~periodic
+    rate = float(np.sum(ds["wall"].values[ok])) / float(np.sum(((n_tr + n_rec + n_lle) * T)[ok]))
+    floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + n_lle) * T
+    block = (np.where(short, np.minimum(n_tr, SAMPLED), n_tr) + np.where(periodic, 0, CHAOS_STATES - 1)) * T
+    now = (n_tr + n_rec + n_lle) * T
+    out = {k: rate * float(np.sum(v[ok])) / GOAL_WORKERS
+           for k, v in (("floor", floor), ("one block", floor + block), ("now", now))}
+    out["rate"] = rate
+    return out
+
+
 def kinds(ds) -> dict[str, np.ndarray]:
     """Masks of the kinds of point of :func:`costs` (ok points only)."""
     ok = ds["status"].values == "ok"
@@ -109,6 +148,11 @@ def main() -> None:
             print(f"  {k:<22s} {n:6d} points  {share:6.1%} of the time  {mean * 1e3:6.1f} ms each")
         shares = ", ".join(f"{c:g} s: {v:.2%}" for c, v in late.items())
         print(f"  continued and settled after more than {shares} of the points")
+        lw = least_work(ds)
+        print(f"  at this map's {lw['rate'] * 1e3:.2f} ms of worker time per simulated second, on "
+              f"{GOAL_WORKERS} workers: its own work {lw['now']:.0f} s; the classification alone "
+              f"{lw['floor']:.0f} s; with at most one block of transient at every settled and "
+              f"non-periodic point {lw['one block']:.0f} s (goal {GOAL_WALL:.0f} s)")
     if a.figure:
         print(f"figure: {figure(datasets, a.figure)}")
 
