@@ -22,6 +22,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from bench_map import lle_periods
 
 CAPS = (0.5, 1.0, 1.5, 2.0, 2.5)  # s of transient
 #: the issue's goal for one map: 5 min of wall time on 2 workers (the budget lines of --figure)
@@ -91,16 +92,14 @@ def least_work(ds) -> dict[str, float]:
     - ``floor``: the classification alone, no transient (100 periods and the LLE at non-periodic
       points, max(16, 8 n) at nT points);
     - ``one block``: the floor, plus a transient of at most one block (``cosim.settle.SAMPLED``
-      periods) at every settled and every non-periodic point and, at the non-periodic ones, one
-      chaos check's neighbour; the other points keep their transients. No settled point can
-      stop sooner (the settle test and the jump's fit take one block), and no capped one;
-    - ``now``: the map's own work at the same rate (its computing time, without the start and the
-      consolidation).
+      periods) at every settled and every non-periodic point; the other points keep their
+      transients. No settled point can stop sooner (the settle test and the jump's fit take one
+      block), and none of those runs to the cap. Like the rate, it leaves out the chaos checks'
+      neighbours (the store does not say which point had one);
+    - ``now``: the map's own work at the same rate: its worker time summed over the workers.
 
     Also ``rate``, the worker time per simulated second [s/s]."""
-    from bench_map import lle_periods
-
-    from cosim.settle import CHAOS_STATES, SAMPLED
+    from cosim.settle import SAMPLED
 
     ok = ds["status"].values == "ok"
     T = ds["T"].values
@@ -113,7 +112,7 @@ def least_work(ds) -> dict[str, float]:
     short = settled | ~periodic
     rate = float(np.sum(ds["wall"].values[ok])) / float(np.sum(((n_tr + n_rec + n_lle) * T)[ok]))
     floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + n_lle) * T
-    block = (np.where(short, np.minimum(n_tr, SAMPLED), n_tr) + np.where(periodic, 0, CHAOS_STATES - 1)) * T
+    block = np.where(short, np.minimum(n_tr, SAMPLED), n_tr) * T
     now = (n_tr + n_rec + n_lle) * T
     out = {k: rate * float(np.sum(v[ok])) / GOAL_WORKERS
            for k, v in (("floor", floor), ("one block", floor + block), ("now", now))}

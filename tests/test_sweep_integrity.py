@@ -388,10 +388,11 @@ def test_a_map_has_both_branches_and_marks_where_they_differ(small_map, tmp_path
 
 def test_a_maps_costs_split_its_worker_time_by_kind_of_point(small_map):
     """benchmarks/bench_map_costs.py on a real map store: the kinds cover every point and the
-    whole worker time; settled points are those the store marks settled."""
+    whole worker time; settled points are those the store marks settled; the least work it could
+    have done is below its own."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
-        from bench_map_costs import CAPS, costs
+        from bench_map_costs import CAPS, GOAL_WORKERS, costs, least_work
     finally:
         sys.path.remove(str(ROOT / "benchmarks"))
     _, rep = small_map
@@ -402,6 +403,9 @@ def test_a_maps_costs_split_its_worker_time_by_kind_of_point(small_map):
     assert kinds["settled"][0] == int(np.sum(ds["settled"].values > 0))
     assert list(late) == list(CAPS) and all(0 <= v <= 1 for v in late.values())
     assert list(late.values()) == sorted(late.values(), reverse=True)
+    lw = least_work(ds)  # the map's own work at its own rate is its worker time
+    assert lw["now"] == pytest.approx(float(np.sum(ds["wall"].values)) / GOAL_WORKERS)
+    assert 0 < lw["floor"] < lw["one block"] <= lw["now"] and lw["rate"] > 0
 
 
 def test_a_map_on_dask_equals_the_local_pool(small_map, tmp_path):
