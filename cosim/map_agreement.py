@@ -96,8 +96,11 @@ def agreement_by_coexistence(a: xr.Dataset, b: xr.Dataset, var: str = "motion") 
     return out
 
 
-def _possessive(name: str) -> str:
-    return name + ("'" if name.endswith("s") else "'s")
+def group_texts(names: tuple[str, str]) -> dict[str, str]:
+    """What each group of :data:`GROUPS` holds, the two rows called ``names``."""
+    first, second = (n + ("'" if n.endswith("s") else "'s") for n in names)
+    return {"neither": "neither row's branches differ", "both": "both rows' branches differ",
+            "first only": f"only {first} branches differ", "second only": f"only {second} branches differ"}
 
 
 def coexistence_summary(
@@ -105,9 +108,7 @@ def coexistence_summary(
 ) -> str:
     """Lines of :func:`agreement_by_coexistence` for printing, ``a`` and ``b`` called ``names``."""
     groups = agreement_by_coexistence(a, b)
-    texts = ("neither sweep's branches differ", "both sweeps' branches differ",
-             f"only {_possessive(names[0])} branches differ", f"only {_possessive(names[1])} branches differ")
-    return "\n".join(f"  where {t} in motion: {groups[g]}" for g, t in zip(GROUPS, texts, strict=True))
+    return "\n".join(f"  where {t} in motion: {groups[g]}" for g, t in group_texts(names).items())
 
 
 #: colours of the groups of :data:`GROUPS` in :func:`plot_row_agreement`
@@ -161,9 +162,7 @@ def plot_row_agreement(rows: dict[str, xr.Dataset], path: str | Path, title: str
     ax.set_ylim(n + 2.15, 0)
     ax.set_xlabel(xl)
     groups = agreement_by_coexistence(first, second)
-    texts = {"neither": "neither row's branches differ", "both": "both rows' branches differ",
-             "first only": f"only {_possessive(names[0])} branches differ",
-             "second only": f"only {_possessive(names[1])} branches differ"}
+    texts = group_texts((names[0], names[1]))
     handles = [Patch(facecolor=col, edgecolor="0.3", label=c)
                for c, col in zip(classes, colours, strict=True)]
     handles.append(Patch(facecolor="none", edgecolor="none", label=f"coexistence ({names[0]}, {names[1]}):"))

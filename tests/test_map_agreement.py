@@ -67,7 +67,7 @@ def test_speeds_are_split_by_which_sweep_marks_them():
     assert (g["second only"].n, g["second only"].motion) == (2, 0.5)
     assert g["all"].n == sum(g[k].n for k in GROUPS) == 10
     text = coexistence_summary(m, s)
-    assert text.count("\n") == len(GROUPS) - 1 and "neither sweep's branches differ" in text
+    assert text.count("\n") == len(GROUPS) - 1 and "neither row's branches differ" in text
     assert "only the studies' branches" in text
     assert "only the 3 s sweep's branches" in coexistence_summary(m, s, ("the 6 s sweep", "the 3 s sweep"))
 
