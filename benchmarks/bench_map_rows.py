@@ -31,7 +31,15 @@ import numpy as np
 def main() -> None:
     import json
 
-    from cosim.map_agreement import agreement, coexistence_summary, plot_row_agreement
+    from cosim.map_agreement import (
+        GROUPS,
+        agreement,
+        agreement_by_coexistence,
+        coexistence_summary,
+        group_texts,
+        plot_row_agreement,
+        pooled,
+    )
     from cosim.maps import PRESETS, axis_display, study_row
     from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
@@ -54,6 +62,7 @@ def main() -> None:
         raise SystemExit(f"{a.store} was not made by --preset {a.preset} with this code and FMU")
     ds = SweepResult.load(a.store).ds
     yname = spec.names[1]
+    by_group: dict[str, list] = {g: [] for g in ("all", *GROUPS)}  # the map against the first sweep
     with tempfile.TemporaryDirectory(prefix="map-rows-") as tmp:
         for i, v in enumerate(a.rows):
             row = ds.sel({yname: v}, method="nearest")
@@ -70,6 +79,9 @@ def main() -> None:
                 t0 = time.perf_counter()
                 d = run_sweep(ref, Path(tmp) / f"row{i}-{t_ref:g}", workers=a.workers,
                               desc=f"studies' sweep, {yname}={y:g}, {t_ref:g} s").result().ds
+                if not refs:
+                    for g, ag in agreement_by_coexistence(row, d).items():
+                        by_group[g].append(ag)
                 refs[t_ref] = d
                 print(f"{yname} = {y:g}, the studies' sweep with {t_ref:g} s continued transients: "
                       f"{agreement(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
@@ -87,6 +99,11 @@ def main() -> None:
                 yv, ylab = axis_display(row, yname)  # the row's value in the map's display unit
                 label = f"{yname} = {float(yv):.4g} {ylab.rsplit('[', 1)[1].rstrip(']')}"
                 print(f"wrote {plot_row_agreement(strips, a.figure, title=f'the {a.preset} map at {label}')}")
+    if len(a.rows) > 1:
+        t_first = (a.t_transient or [study_row(spec).settings.t_transient_cont])[0]
+        print(f"all {len(a.rows)} rows, the map against the {t_first:g} s sweeps: {pooled(by_group['all'])}")
+        for g, text in group_texts(("the map", "the studies")).items():
+            print(f"  where {text} in motion: {pooled(by_group[g])}")
 
 
 if __name__ == "__main__":

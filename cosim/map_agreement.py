@@ -42,6 +42,15 @@ class Agreement:
                 f"{self.n} points")
 
 
+def pooled(parts: list[Agreement]) -> Agreement:
+    """The :class:`Agreement` of the union of disjoint point sets, from each set's own."""
+    n = sum(a.n for a in parts)
+    if n == 0:
+        return Agreement(float("nan"), float("nan"), float("nan"), 0)
+    share = {k: sum(getattr(a, k) * a.n for a in parts if a.n) / n for k in ("motion", "impact", "both")}
+    return Agreement(share["motion"], share["impact"], share["both"], n)
+
+
 def _values(ds: xr.Dataset, var: str) -> np.ndarray:
     """The class labels of ``var`` as (branch, speed), or (speed,) without branches."""
     da = ds[var]

@@ -82,3 +82,19 @@ def test_row_figure_is_written_and_needs_a_reference(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     with pytest.raises(ValueError, match="at least one reference"):
         plot_row_agreement({"the map": m}, tmp_path / "x.png")
+
+
+def test_pooled_agreement_weights_each_set_by_its_points():
+    from cosim.map_agreement import Agreement, pooled
+
+    a = Agreement(1.0, 0.5, 0.5, 2)
+    b = Agreement(0.5, 1.0, 0.5, 6)
+    p = pooled([a, b, Agreement(float("nan"), float("nan"), float("nan"), 0)])
+    assert (p.n, p.motion, p.impact, p.both) == (8, pytest.approx(5 / 8), pytest.approx(7 / 8), 0.5)
+    assert pooled([]).n == 0
+    m = row(["1T", "2T", "QP"], ["1T", "2T", "1T"])
+    s = row(["1T", "3T", "QP"], ["1T", "3T", "QP"])
+    g = agreement_by_coexistence(m, s)
+    whole, parts = g["all"], pooled([g[k] for k in GROUPS])
+    assert parts.n == whole.n == 6
+    assert (parts.motion, parts.impact, parts.both) == pytest.approx((whole.motion, whole.impact, whole.both))
