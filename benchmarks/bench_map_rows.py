@@ -8,7 +8,12 @@ coexistence (:func:`cosim.map_agreement.agreement_by_coexistence`). The Table-1 
 is what ``bench_map.py`` checks; other rows show whether the agreement holds away from it.
 
     .venv/bin/python benchmarks/bench_map_rows.py results/maps/omega-er --rows 20e-6 300e-6
-        [--preset omega-er] [--workers 2] [--t-transient 3 6] [--figure docs/map_agreement.png]
+        [--preset omega-er] [--workers 2] [--t-transient 3 6] [--study-step 1]
+        [--figure docs/map_agreement.png]
+
+``--study-step``: also the studies' sweep on its own grid along ω (every DW rad/s, the Fig. 7
+study's 1 rad/s: a finer continuation than the map's), compared with the map at the speed of that
+grid nearest each of the map's.
 
 ``--t-transient``: the studies' sweep once per continued transient given (s; default: the studies'
 own 3 s), each against the map, the sweeps against each other, and the map against the longest
@@ -52,16 +57,21 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--t-transient", type=float, nargs="+", default=None, metavar="S",
                     help="continued transients of the studies' sweeps (s; default: the studies' own)")
+    ap.add_argument("--study-step", type=float, default=None, metavar="DW",
+                    help="also the studies' sweep on its own ω grid with this step (rad/s; the Fig. 7 "
+                         "study's is 1), compared at the speed nearest each of the map's")
     ap.add_argument("--figure", type=Path, default=None,
                     help="PNG of the first row's classes along ω: the map's and each sweep's branches")
     a = ap.parse_args()
     if a.t_transient is not None and not all(0 < t < 100 for t in a.t_transient):
         raise SystemExit(f"--t-transient {a.t_transient}: each must be in (0, 100) s")
+    if a.study_step is not None and not 0 < a.study_step <= 100:
+        raise SystemExit(f"--study-step {a.study_step}: must be in (0, 100] rad/s")
     spec = PRESETS[a.preset](fmu=str(DEFAULT_FMU))
     if json.loads((a.store / "manifest.json").read_text())["hash"] != spec.digest():
         raise SystemExit(f"{a.store} was not made by --preset {a.preset} with this code and FMU")
     ds = SweepResult.load(a.store).ds
-    yname = spec.names[1]
+    xname, yname = spec.names
     by_group: dict[str, list] = {g: [] for g in ("all", *GROUPS)}  # the map against the first sweep
     with tempfile.TemporaryDirectory(prefix="map-rows-") as tmp:
         for i, v in enumerate(a.rows):
@@ -94,6 +104,23 @@ def main() -> None:
                 same = np.logical_and.reduce([d.motion.values == first for d in refs.values()])
                 print(f"  where all {len(refs)} sweeps have the same motion class ({same.sum()} of "
                       f"{same.size} points): the map {agreement(row, refs[max(refs)], same)}")
+            if a.study_step is not None:  # the studies' own grid, each map speed at its nearest
+                ref = study_row(spec, y)
+                w = np.asarray(ref.axes[xname])
+                grid = np.arange(w[0], w[-1] + 0.5 * a.study_step, a.study_step)
+                ref = dataclasses.replace(ref, axes={xname: tuple(float(g) for g in grid)})
+                t0 = time.perf_counter()
+                d = run_sweep(ref, Path(tmp) / f"row{i}-grid", workers=a.workers,
+                              desc=f"studies' sweep, {yname}={y:g}, every {a.study_step:g} rad/s").result().ds
+                near = d.sel({xname: w}, method="nearest")
+                off = float(np.max(np.abs(near[xname].values - w)))
+                near = near.assign_coords({xname: w})
+                print(f"{yname} = {y:g}, the studies' sweep on their own grid ({len(grid)} speeds, every "
+                      f"{a.study_step:g} rad/s; {time.perf_counter() - t0:.1f} s), at the nearest speed (at "
+                      f"most {off:.2f} rad/s away): the map {agreement(row, near)}")
+                print(coexistence_summary(row, near, ("the map", f"the {a.study_step:g} rad/s sweep")))
+                first = next(iter(refs.values()))  # the studies' sweep at the map's speeds
+                print(f"  that sweep against the one at the map's speeds: {agreement(near, first)}")
             if a.figure and i == 0:
                 strips = {"the map": row} | {f"the studies' {t:g} s sweep": d for t, d in refs.items()}
                 yv, ylab = axis_display(row, yname)  # the row's value in the map's display unit
