@@ -53,22 +53,27 @@ def lle_periods(lle: np.ndarray, n_rec: np.ndarray, T: np.ndarray | None = None,
     return n
 
 
-def simulated_work(ds) -> dict[str, float]:
+def simulated_work(ds, stop: float = 0.0) -> dict[str, float]:
     """Simulated seconds per point of a map store: transient, Poincaré record, LLE neighbour (the
     LLE along the record integrates the neighbour over the record), and the floor the
     classification needs whatever the transient (the record and LLE of the non-periodic points,
     max(16, 8 n) periods of an nT point); with ``Settings.lle_stop`` the LLE, the total and the
-    floor are upper bounds (:func:`lle_periods`)."""
+    floor are upper bounds, or estimates with ``stop`` (:func:`lle_periods`). ``one block``: the
+    transient cut to one block (``cosim.settle.SAMPLED`` periods) at every settled and every
+    non-periodic point, the least the settle test allows."""
+    from cosim.settle import SAMPLED
+
     dims = ds["motion"].dims
     T = (2 * np.pi / ds["omega1"]).broadcast_like(ds["motion"]).transpose(*dims).values
     ok = ds["status"].values == "ok"
     n_tr = np.where(ds["n_transient"].values >= 0, ds["n_transient"].values, 0)
     n_rec = np.where(ds["n_periods"].values >= 0, ds["n_periods"].values, 0)
-    lle = lle_periods(ds["lle"].values, n_rec)
+    lle = lle_periods(ds["lle"].values, n_rec, T, stop)
     periodic = ds["n"].values > 0
-    floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + 99 * np.isfinite(ds["lle"].values))
+    floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + lle)
+    block = np.where((ds["settled"].values > 0) | ~periodic, np.minimum(n_tr, SAMPLED), n_tr)
     out = {k: float(np.mean((v * T)[ok])) for k, v in
-           (("transient", n_tr), ("record", n_rec), ("lle", lle), ("floor", floor))}
+           (("transient", n_tr), ("record", n_rec), ("lle", lle), ("floor", floor), ("one block", block))}
     out["total"] = out["transient"] + out["record"] + out["lle"]
     return out
 
@@ -149,7 +154,6 @@ def main() -> None:
         per_fig7 = float(np.nansum(r7.result().ds["wall"].values)) / r7.computed
         st = r7.result().ds
         row = ds.sel({yname: y_all[i_ref]})
-        same_m = row.motion.values == st.motion.values
         print(f"Fig. 7 sweep at the map's {len(full.axes[xname])} speeds (fixed 3 s transients): "
               f"{t7:.1f} s wall; {per_fig7 * 1e3:.1f} ms per point")
         print(f"classes at the shared points ({yname} = {y_all[i_ref]:g}, both branches): "
@@ -167,7 +171,7 @@ def main() -> None:
             robust = (s2.motion.values == st.motion.values) & (s2.impact.values == st.impact.values)
             print(f"where the reference keeps its classes with the longer transient: map "
                   f"{agreement(row, st, robust)}; at the other {(~robust).sum()}: motion "
-                  f"{same_m[~robust].mean():.1%}")
+                  f"{agreement(row, st, ~robust).motion:.1%}")
         up_down = np.mean(ds.motion.sel(branch="up").values != ds.motion.sel(branch="down").values)
         print(f"up and down branches differ (coexisting or unsettled) at {up_down:.1%} of the map's points")
     if a.grid > 0:

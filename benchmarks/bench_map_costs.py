@@ -22,7 +22,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from bench_map import lle_periods
+from bench_map import simulated_work
 
 CAPS = (0.5, 1.0, 1.5, 2.0, 2.5)  # s of transient
 #: the issue's goal for one map: 5 min of wall time on 2 workers (the budget lines of --figure)
@@ -87,7 +87,7 @@ def figure(datasets: list, path: Path) -> Path:
 def least_work(ds) -> dict[str, float]:
     """Seconds of wall time on ``GOAL_WORKERS`` workers at the map's own worker time per simulated
     second (the LLE's neighbour counted as ``Settings.lle_stop`` would end it, an estimate:
-    :func:`bench_map.lle_periods`), for less simulated work than the map did:
+    :func:`bench_map.simulated_work`), for less simulated work than the map did:
 
     - ``floor``: the classification alone, no transient (100 periods and the LLE at non-periodic
       points, max(16, 8 n) at nT points);
@@ -99,25 +99,12 @@ def least_work(ds) -> dict[str, float]:
     - ``now``: the map's own work at the same rate: its worker time summed over the workers.
 
     Also ``rate``, the worker time per simulated second [s/s]."""
-    from cosim.settle import SAMPLED
-
-    ok = ds["status"].values == "ok"
-    T = ds["T"].values
-    n_tr = np.where(ds["n_transient"].values >= 0, ds["n_transient"].values, 0)
-    n_rec = np.where(ds["n_periods"].values >= 0, ds["n_periods"].values, 0)
-    stop = float(ds.attrs.get("settings.lle_stop", 0.0) or 0.0)
-    n_lle = lle_periods(ds["lle"].values, n_rec, T, stop)
-    periodic = ds["n"].values > 0
-    settled = ds["settled"].values > 0
-    short = settled | ~periodic
-    rate = float(np.sum(ds["wall"].values[ok])) / float(np.sum(((n_tr + n_rec + n_lle) * T)[ok]))
-    floor = np.where(periodic, np.maximum(16, 8 * ds["n"].values), 100 + n_lle) * T
-    block = np.where(short, np.minimum(n_tr, SAMPLED), n_tr) * T
-    now = (n_tr + n_rec + n_lle) * T
-    out = {k: rate * float(np.sum(v[ok])) / GOAL_WORKERS
-           for k, v in (("floor", floor), ("one block", floor + block), ("now", now))}
-    out["rate"] = rate
-    return out
+    w = simulated_work(ds, float(ds.attrs.get("settings.lle_stop", 0.0) or 0.0))
+    n_ok = int(np.sum(ds["status"].values == "ok"))
+    rate = float(np.sum(ds["wall"].values[ds["status"].values == "ok"])) / (w["total"] * n_ok)
+    per = rate * n_ok / GOAL_WORKERS  # simulated seconds a point -> wall seconds of the map
+    return {"floor": per * w["floor"], "one block": per * (w["floor"] + w["one block"]),
+            "now": per * w["total"], "rate": rate}
 
 
 def kinds(ds) -> dict[str, np.ndarray]:

@@ -92,13 +92,19 @@ def marked(ds: xr.Dataset, var: str = "motion") -> np.ndarray:
 GROUPS = ("neither", "both", "first only", "second only")
 
 
+def speed_groups(a: xr.Dataset, b: xr.Dataset, var: str = "motion") -> dict[str, np.ndarray]:
+    """For each group of :data:`GROUPS`, its speeds (a mask along the continued axis) by whether
+    the up and down branches of neither, both, only ``a`` or only ``b`` differ in ``var``."""
+    ma, mb = marked(a, var), marked(b, var)
+    return dict(zip(GROUPS, (~ma & ~mb, ma & mb, ma & ~mb, ~ma & mb), strict=True))
+
+
 def agreement_by_coexistence(a: xr.Dataset, b: xr.Dataset, var: str = "motion") -> dict[str, Agreement]:
     """:func:`agreement` of two continuation rows ``a`` and ``b`` (up and down branch over the same
     speeds: a map's row and the studies' sweep) in each group of speeds of :data:`GROUPS`, by
     whether the branches of neither, both, only ``a`` or only ``b`` differ in ``var``; "all" is
     every point."""
-    ma, mb = marked(a, var), marked(b, var)
-    speeds = dict(zip(GROUPS, (~ma & ~mb, ma & mb, ma & ~mb, ~ma & mb), strict=True))
+    speeds = speed_groups(a, b, var)
     out = {"all": agreement(a, b)}
     for g in GROUPS:
         out[g] = agreement(a, b, np.broadcast_to(speeds[g], (2, speeds[g].size)))
@@ -152,8 +158,7 @@ def plot_row_agreement(rows: dict[str, xr.Dataset], path: str | Path, title: str
     classes = motion_classes(np.concatenate([s for _, s in strips]))
     colours = motion_colours(classes)
     code = {c: i for i, c in enumerate(classes)}
-    ma, mb = marked(first), marked(second)
-    group = np.select([ma & mb, ma & ~mb, ~ma & mb], [1, 2, 3], 0)
+    group = np.select(list(speed_groups(first, second).values()), np.arange(len(GROUPS)))
     differ = _values(first, "motion") != _values(second, "motion")
     fig, ax = plt.subplots(figsize=(11, 0.4 * (len(strips) + 2) + 2.1))
     grid = np.array([[code[c] for c in s] for _, s in strips], float)
