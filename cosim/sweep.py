@@ -213,6 +213,14 @@ def parse_axis(text: str) -> tuple[str, tuple[float, ...], str | None]:
         raise argparse.ArgumentTypeError(f"axis {text!r}: {exc}") from None
 
 
+def parse_point(text: str) -> tuple[str, float]:
+    """``NAME=VALUE[@UNIT]``: one axis value of a grid point, in SI."""
+    name, vals, _ = parse_axis(text)
+    if len(vals) != 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected one value, NAME=VALUE[@UNIT]")
+    return name, vals[0]
+
+
 def _kv(text: str) -> tuple[str, float]:
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE (SI)")
@@ -282,8 +290,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--store", type=Path, required=True, help="store folder (created; resumed if it exists)")
     p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help="gearbox FMU")
-    p.add_argument("--figure", type=Path, default=None, help="map PNG (2-D sweeps; default STORE/maps.png)")
+    p.add_argument("--figure", type=Path, default=None,
+                   help="map PNG (2-D sweeps; default STORE/maps.png); with --at the point's PNG")
     p.add_argument("--plot-only", action="store_true", help="only draw the maps of an existing store")
+    p.add_argument(
+        "--at", action="append", type=parse_point, default=[], metavar="NAME=VALUE[@UNIT]",
+        help="only print the grid point of an existing store nearest to these axis values (repeat per "
+        "axis), every branch: classes, reasons, indicators, transient, cost; with --figure also draw "
+        "its Poincaré section",
+    )
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -347,6 +362,8 @@ def main(args: argparse.Namespace) -> int:
     from .store import StoreBusyError, StoreMismatchError
 
     try:
+        if args.at:
+            return _show_point(args)
         if args.plot_only:
             ds = Store.read(args.store).load()
         else:
@@ -371,4 +388,18 @@ def main(args: argparse.Namespace) -> int:
     if len([d for d in ds["status"].dims if d != "branch"]) == 2:
         fig = plot_maps(ds, args.figure or Path(args.store) / "maps.png")
         print(f"wrote {fig}")
+    return 0
+
+
+def _show_point(args: argparse.Namespace) -> int:
+    """``--at``: the nearest grid point of the store, printed (and drawn with ``--figure``)."""
+    from .map_point import select
+
+    names = [n for n, _ in args.at]
+    if len(set(names)) != len(names):
+        raise ValueError("--at: an axis is given twice")
+    pt = select(Store.read(args.store).load(), dict(args.at))
+    print(pt.text())
+    if args.figure:
+        print(f"wrote {pt.plot(args.figure)}")
     return 0

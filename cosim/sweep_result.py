@@ -4,7 +4,8 @@
 fields of :data:`cosim.store.SCHEMA`) and gives what the report and the maps read:
 :meth:`~SweepResult.bifurcation` and :meth:`~SweepResult.waterfall` along the continued axis
 (paper Figs 7, 11, 15), :meth:`~SweepResult.class_map` / :meth:`~SweepResult.plot_maps` over two
-axes (:mod:`cosim.maps`), :meth:`~SweepResult.save` / :meth:`SweepResult.load` (netCDF-4).
+axes (:mod:`cosim.maps`), :meth:`~SweepResult.point` at one grid point (:mod:`cosim.map_point`),
+:meth:`~SweepResult.save` / :meth:`SweepResult.load` (netCDF-4).
 """
 
 from __future__ import annotations
@@ -114,6 +115,14 @@ class SweepResult:
 
         ds = self.ds if branch is None else self.branch(branch)
         return class_map(ds, var, ax)
+
+    def point(self, **at: float):
+        """The grid point nearest to ``at`` (axis name → SI value), every branch: a
+        :class:`cosim.map_point.MapPoint` that prints what the sweep says there and why, and
+        draws its Poincaré section (:func:`cosim.map_point.select`)."""
+        from .map_point import select
+
+        return select(self.ds, at)
 
     def plot_maps(self, path: str | Path) -> Path:
         """Motion and impact class maps side by side, as PNG (:func:`cosim.maps.plot_maps`)."""

@@ -386,6 +386,27 @@ def test_a_map_has_both_branches_and_marks_where_they_differ(small_map, tmp_path
     assert png.stat().st_size > 10_000
 
 
+def test_a_maps_point_is_printed_and_drawn_from_its_store(small_map, tmp_path):
+    """``gearbox-cosim sweep --store S --at ...``: the stored classes of the nearest grid point on
+    both branches, its figure; a name that is not an axis is refused by name."""
+    spec, rep = small_map
+    ds = rep.result().ds
+    store = rep.store.path
+    fig = tmp_path / "point.png"
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", "--store", str(store), "--at", "omega1=305",
+           "--at", "er=39@um", "--figure", str(fig)]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    pt = ds.sel(omega1=304.0, er=40e-6)
+    for b in ("up", "down"):
+        at = pt.sel(branch=b)
+        assert f"{b} branch: {at.motion.item()}, impact {at.impact.item()}" in r.stdout
+    assert "omega1 = 304 rad/s (nearest to 305)" in r.stdout and "er = 40 µm (nearest to 39)" in r.stdout
+    assert fig.stat().st_size > 10_000
+    bad = subprocess.run(cmd[:6] + ["--at", "Tdr=300"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "Tdr: not an axis" in bad.stderr and "Traceback" not in bad.stderr
+
+
 def test_a_maps_costs_split_its_worker_time_by_kind_of_point(small_map):
     """benchmarks/bench_map_costs.py on a real map store: the kinds cover every point and the
     whole worker time; settled points are those the store marks settled; the least work it could
