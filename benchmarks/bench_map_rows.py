@@ -9,11 +9,16 @@ is what ``bench_map.py`` checks; other rows show whether the agreement holds awa
 
     .venv/bin/python benchmarks/bench_map_rows.py results/maps/omega-er --rows 20e-6 300e-6
         [--preset omega-er] [--workers 2] [--t-transient 3 6] [--study-step 1]
-        [--figure docs/map_agreement.png]
+        [--figure docs/map_agreement.png] [--orbits]
 
 ``--study-step``: also the studies' sweep on its own grid along ω (every DW rad/s, the Fig. 7
 study's 1 rad/s: a finer continuation than the map's), compared with the map at the speed of that
 grid nearest each of the map's.
+
+``--orbits``: at the points where neither sweep's branches differ and the motion classes do,
+each nT class is checked by its orbit's Floquet multipliers, shot through the FMU from the end
+state its sweep stored (:func:`cosim.map_verdicts.orbit_checks`): which class the point's own
+dynamics supports, whatever the transients.
 
 ``--t-transient``: the studies' sweep once per continued transient given (s; default: the studies'
 own 3 s), each against the map, the sweeps against each other, and the map against the longest
@@ -28,6 +33,7 @@ import dataclasses
 import itertools
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +66,9 @@ def main() -> None:
     ap.add_argument("--study-step", type=float, default=None, metavar="DW",
                     help="also the studies' sweep on its own ω grid with this step (rad/s; the Fig. 7 "
                          "study's is 1), compared at the speed nearest each of the map's")
+    ap.add_argument("--orbits", action="store_true",
+                    help="check the differing classes where neither sweep's branches differ by the Floquet "
+                         "multipliers of the nT orbits, shot through the FMU")
     ap.add_argument("--figure", type=Path, default=None,
                     help="PNG of the first row's classes along ω: the map's and each sweep's branches")
     a = ap.parse_args()
@@ -73,6 +82,7 @@ def main() -> None:
     ds = SweepResult.load(a.store).ds
     xname, yname = spec.names
     by_group: dict[str, list] = {g: [] for g in ("all", *GROUPS)}  # the map against the first sweep
+    verdicts: Counter = Counter()  # the Floquet checks' verdicts, over the rows
     with tempfile.TemporaryDirectory(prefix="map-rows-") as tmp:
         for i, v in enumerate(a.rows):
             row = ds.sel({yname: v}, method="nearest")
@@ -92,6 +102,8 @@ def main() -> None:
                 if not refs:
                     for g, ag in agreement_by_coexistence(row, d).items():
                         by_group[g].append(ag)
+                    if a.orbits:
+                        verdicts += _orbit_checks(spec, yname, y, row, d, a.workers)
                 refs[t_ref] = d
                 print(f"{yname} = {y:g}, the studies' sweep with {t_ref:g} s continued transients: "
                       f"{agreement(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
@@ -126,11 +138,43 @@ def main() -> None:
                 yv, ylab = axis_display(row, yname)  # the row's value in the map's display unit
                 label = f"{yname} = {float(yv):.4g} {ylab.rsplit('[', 1)[1].rstrip(']')}"
                 print(f"wrote {plot_row_agreement(strips, a.figure, title=f'the {a.preset} map at {label}')}")
+    if a.orbits:
+        print(f"Floquet checks over {len(a.rows)} row(s): {_tally(verdicts)}")
     if len(a.rows) > 1:
         t_first = (a.t_transient or [study_row(spec).settings.t_transient_cont])[0]
         print(f"all {len(a.rows)} rows, the map against the {t_first:g} s sweeps: {pooled(by_group['all'])}")
         for g, text in group_texts(("the map", "the studies")).items():
             print(f"  where {text} in motion: {pooled(by_group[g])}")
+
+
+_NAMES = ("the map", "the studies")
+
+
+def _tally(c) -> str:
+    """Verdict counts (:func:`cosim.map_verdicts.verdict_counts`) in words."""
+    if not c:
+        return "no point to check (no nT class differs)"
+    words = {"first": _NAMES[0], "second": _NAMES[1], "both": "both (coexisting attractors)",
+             "neither": "neither"}
+    return (f"{sum(c.values())} points and branches; the point's own orbits support "
+            + ", ".join(f"{words[k]} at {c[k]}" for k in ("first", "second", "both", "neither") if c[k]))
+
+
+def _orbit_checks(spec, yname: str, y: float, row, ref, workers: int):
+    """The Floquet checks of the row's differing classes where neither sweep's branches differ;
+    their verdicts counted (:func:`cosim.map_verdicts.verdict_counts`)."""
+    from cosim.map_agreement import marked
+    from cosim.map_verdicts import orbit_checks, verdict_counts
+
+    neither = ~marked(row) & ~marked(ref)
+    where = np.broadcast_to(neither, row.motion.transpose("branch", ...).shape)
+    t0 = time.perf_counter()
+    out = orbit_checks(spec.fmu, spec.base.replace(**{yname: y}), row, ref, where, workers=workers)
+    for c in out:
+        print("  " + c.text(_NAMES))
+    counts = verdict_counts(out)
+    print(f"  {len(out)} orbits shot in {time.perf_counter() - t0:.1f} s: {_tally(counts)}")
+    return counts
 
 
 if __name__ == "__main__":

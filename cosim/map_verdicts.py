@@ -1,0 +1,162 @@
+"""Which of two sweeps is right where their motion classes differ: the Floquet test of the orbits.
+
+Where a map's row and the studies' sweep give a point different motion classes and at least one
+of them says nT, the nT orbit is looked for by shooting through the FMU
+(:func:`cosim.shooting.shoot`) from the end state that sweep stored there, and its elastic
+Floquet multipliers are measured. That is a property of the point, not of a transient's length:
+
+- a stable orbit (every elastic |μ| < 1) is an attractor there; the other sweep, if it found no
+  period, had not settled onto it (how slowly it is approached: |μ|max per period), unless its
+  motion is a coexisting attractor (its own branch);
+- an nT orbit that shooting finds to close after fewer periods d is the dT orbit: the nT class
+  is a slowly decaying transient of it (a flip, |μ| near 1);
+- an unstable orbit, or none found, leaves the other sweep's class standing.
+
+:func:`orbit_checks` makes the checks for the differing points of a row; :func:`point_verdicts`
+gives each point one verdict (both, where each sweep's class is a stable orbit of its own:
+coexisting attractors), :func:`verdict_counts` tallies them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from gearbox_fmu.parameters import Parameters
+
+#: residual in the free coordinates (scaled, those of the shooting) below which an orbit closes
+#: after d periods
+CLOSES = 1e-6
+
+
+def period_of(motion: str) -> int | None:
+    """n of an 'nT' class, else None."""
+    m = str(motion)
+    return int(m[:-1]) if m.endswith("T") and m[:-1].isdigit() else None
+
+
+@dataclass(frozen=True)
+class OrbitCheck:
+    """The shooting of one sweep's nT orbit at a point where two sweeps' classes differ."""
+
+    omega1: float
+    branch: str
+    classes: tuple[str, str]  # (first sweep, second sweep)
+    shot: int  # which sweep's state and period were shot (0, 1)
+    n: int
+    found: bool
+    radius: float  # largest elastic |μ| (NaN when not found)
+    closes_after: int | None  # d < n after which the orbit found closes (it is the dT orbit)
+    note: str = ""
+    #: when the other sweep's class has no period: |μ|max of the nT orbit that shooting finds from
+    #: the other sweep's end state (NaN: none found)
+    from_other: float | None = None
+
+    @property
+    def verdict(self) -> str:
+        """Whose class the orbit supports: 'first', 'second' or 'neither'."""
+        mine, other = ("first", "second") if self.shot == 0 else ("second", "first")
+        if not self.found or not self.radius < 1.0:
+            return other if period_of(self.classes[1 - self.shot]) is None else "neither"
+        if self.closes_after is not None:  # the nT "orbit" is a dT orbit
+            d = self.closes_after
+            return other if period_of(self.classes[1 - self.shot]) == d else "neither"
+        return mine
+
+    def text(self, names: tuple[str, str]) -> str:
+        who = names[self.shot]
+        head = (f"{self.omega1:7.2f} rad/s {self.branch:>4}: {names[0]} {self.classes[0]}, "
+                f"{names[1]} {self.classes[1]}; {who}'s {self.n}T orbit")
+        if not self.found:
+            return f"{head} not found ({self.note})"
+        s = f"{head}: |μ|max {self.radius:.4f} ({'stable' if self.radius < 1 else 'unstable'})"
+        if self.closes_after is not None:
+            s += f", closes after {self.closes_after} period(s): the {self.closes_after}T orbit"
+        elif self.radius < 1:
+            s += f", a deviation decays to {self.radius ** 100:.2g} in 100 periods"
+            if self.from_other is not None:
+                r = self.from_other
+                s += f"; from {names[1 - self.shot]}' state: " + (
+                    f"{'a stable' if r < 1 else 'an unstable'} {self.n}T orbit too (|μ|max {r:.4f})"
+                    if math.isfinite(r) else "no orbit found")
+        v = self.verdict
+        return f"{s} -> {names[0] if v == 'first' else names[1] if v == 'second' else 'neither'}"
+
+
+def orbit_checks(fmu_path, base: Parameters, first: xr.Dataset, second: xr.Dataset, where: np.ndarray,
+                 x: str = "omega1", workers: int = 1, h_max: float = 2.0e-5) -> list[OrbitCheck]:
+    """The Floquet checks at the points ``where`` (a mask like the rows' motion, (branch, x))
+    whose motion classes differ in the two rows (Datasets over branch and ``x``, with ``y_end``):
+    each nT class of the two is shot from its own sweep's end state at ``base`` with ``x`` set
+    (at the studies' step ``h_max``); a point where both say nT is shot for each."""
+    from .orbit_fmu import PeriodMapFMU
+    from .shooting import ShootingError, ShootingMap, residual, shoot
+
+    a = first.transpose("branch", x, ...)
+    b = second.transpose("branch", x, ...)
+    out: list[OrbitCheck] = []
+    with PeriodMapFMU(fmu_path, h_max=h_max, name="verdicts") as fmu:
+        pm = ShootingMap(fmu, workers=workers)
+        try:
+            differ = np.asarray(where) & (a.motion.values != b.motion.values)
+            for i, j in zip(*np.nonzero(differ), strict=True):
+                br = str(a.branch.values[i])
+                w = float(a[x].values[j])
+                p = base.replace(**{x: w})
+                classes = (str(a.motion.values[i, j]), str(b.motion.values[i, j]))
+                for k, ds in enumerate((a, b)):
+                    n = period_of(classes[k])
+                    if n is None:
+                        continue
+                    y = np.asarray(ds.y_end.values[i, j], float)
+                    try:
+                        o = shoot(pm, p, y, n, where=f"{x}={w:.6g}")
+                    except ShootingError as exc:
+                        out.append(OrbitCheck(w, br, classes, k, n, False, math.nan, None, str(exc)))
+                        continue
+                    d_closes = None
+                    for d in range(1, n):
+                        # (the free coordinates: the free rotation's drift is fixed over nT only)
+                        if n % d == 0 and np.linalg.norm(residual(pm, p, o.z0, d)[0][:14]) <= CLOSES:
+                            d_closes = d
+                            break
+                    other = None
+                    if d_closes is None and period_of(classes[1 - k]) is None:
+                        other = _radius_from(pm, p, np.asarray((b, a)[k].y_end.values[i, j], float), n)
+                    out.append(OrbitCheck(w, br, classes, k, n, True, o.floquet.radius, d_closes,
+                                          from_other=other))
+        finally:
+            pm.close()
+    return out
+
+
+def _radius_from(pm, p: Parameters, y: np.ndarray, n: int) -> float:
+    """|μ|max of the nT orbit that shooting finds from ``y`` (NaN when it finds none)."""
+    from .shooting import ShootingError, shoot
+
+    try:
+        return shoot(pm, p, y, n).floquet.radius
+    except ShootingError:
+        return math.nan
+
+
+def point_verdicts(checks: list[OrbitCheck]) -> dict[tuple[float, str], str]:
+    """One verdict per point and branch from its checks: 'first', 'second', 'both' (each sweep's
+    class a stable orbit of its own: coexisting attractors) or 'neither'."""
+    by: dict[tuple[float, str], set[str]] = {}
+    for c in checks:
+        by.setdefault((c.omega1, c.branch), set()).add(c.verdict)
+    out = {}
+    for key, v in by.items():
+        v.discard("neither")
+        out[key] = "both" if v == {"first", "second"} else (v.pop() if v else "neither")
+    return out
+
+
+def verdict_counts(checks: list[OrbitCheck]) -> Counter:
+    """How many points (and branches) the checks give to the first sweep, the second, both or neither."""
+    return Counter(point_verdicts(checks).values())
