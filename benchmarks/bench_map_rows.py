@@ -9,7 +9,7 @@ is what ``bench_map.py`` checks; other rows show whether the agreement holds awa
 
     .venv/bin/python benchmarks/bench_map_rows.py results/maps/omega-er --rows 20e-6 300e-6
         [--preset omega-er] [--workers 2] [--t-transient 3 6] [--study-step 1]
-        [--figure docs/map_agreement.png] [--orbits]
+        [--figure docs/map_agreement.png] [--orbits [all]]
 
 ``--study-step``: also the studies' sweep on its own grid along ω (every DW rad/s, the Fig. 7
 study's 1 rad/s: a finer continuation than the map's), compared with the map at the speed of that
@@ -18,7 +18,9 @@ grid nearest each of the map's.
 ``--orbits``: at the points where neither sweep's branches differ and the motion classes do,
 each nT class is checked by its orbit's Floquet multipliers, shot through the FMU from the end
 state its sweep stored (:func:`cosim.map_verdicts.orbit_checks`): which class the point's own
-dynamics supports, whatever the transients.
+dynamics supports, whatever the transients; and the share of those points where each sweep's
+class is the point's (equal classes, or a stable orbit of the point). ``--orbits all``: at every
+point, coexisting branches included (there a stable orbit is one of the point's attractors).
 
 ``--t-transient``: the studies' sweep once per continued transient given (s; default: the studies'
 own 3 s), each against the map, the sweeps against each other, and the map against the longest
@@ -66,9 +68,9 @@ def main() -> None:
     ap.add_argument("--study-step", type=float, default=None, metavar="DW",
                     help="also the studies' sweep on its own ω grid with this step (rad/s; the Fig. 7 "
                          "study's is 1), compared at the speed nearest each of the map's")
-    ap.add_argument("--orbits", action="store_true",
-                    help="check the differing classes where neither sweep's branches differ by the Floquet "
-                         "multipliers of the nT orbits, shot through the FMU")
+    ap.add_argument("--orbits", nargs="?", const="neither", choices=("neither", "all"), default=None,
+                    help="check the differing classes by the Floquet multipliers of the nT orbits, shot "
+                         "through the FMU: where neither sweep's branches differ (default), or at all points")
     ap.add_argument("--figure", type=Path, default=None,
                     help="PNG of the first row's classes along ω: the map's and each sweep's branches")
     a = ap.parse_args()
@@ -103,7 +105,7 @@ def main() -> None:
                     for g, ag in agreement_by_coexistence(row, d).items():
                         by_group[g].append(ag)
                     if a.orbits:
-                        verdicts += _orbit_checks(spec, yname, y, row, d, a.workers)
+                        verdicts += _orbit_checks(spec, yname, y, row, d, a.workers, a.orbits)
                 refs[t_ref] = d
                 print(f"{yname} = {y:g}, the studies' sweep with {t_ref:g} s continued transients: "
                       f"{agreement(row, d)} (the sweep: {time.perf_counter() - t0:.1f} s)")
@@ -140,6 +142,7 @@ def main() -> None:
                 print(f"wrote {plot_row_agreement(strips, a.figure, title=f'the {a.preset} map at {label}')}")
     if a.orbits:
         print(f"Floquet checks over {len(a.rows)} row(s): {_tally(verdicts)}")
+        print(f"  {_right(verdicts)}")
     if len(a.rows) > 1:
         t_first = (a.t_transient or [study_row(spec).settings.t_transient_cont])[0]
         print(f"all {len(a.rows)} rows, the map against the {t_first:g} s sweeps: {pooled(by_group['all'])}")
@@ -152,30 +155,53 @@ _NAMES = ("the map", "the studies")
 
 def _tally(c) -> str:
     """Verdict counts (:func:`cosim.map_verdicts.verdict_counts`) in words."""
-    if not c:
+    if not any(c[k] for k in ("first", "second", "both", "neither")):
         return "no point to check (no nT class differs)"
     words = {"first": _NAMES[0], "second": _NAMES[1], "both": "both (coexisting attractors)",
              "neither": "neither"}
-    return (f"{sum(c.values())} points and branches; the point's own orbits support "
+    n = sum(c[k] for k in ("first", "second", "both", "neither"))
+    return (f"{n} points and branches; the point's own orbits support "
             + ", ".join(f"{words[k]} at {c[k]}" for k in ("first", "second", "both", "neither") if c[k]))
 
 
-def _orbit_checks(spec, yname: str, y: float, row, ref, workers: int):
-    """The Floquet checks of the row's differing classes where neither sweep's branches differ;
-    their verdicts counted (:func:`cosim.map_verdicts.verdict_counts`)."""
-    from cosim.map_agreement import marked
-    from cosim.map_verdicts import orbit_checks, verdict_counts
+def _right(c) -> str:
+    """The shares of the checked points where each sweep's motion class is the point's: equal
+    classes, or a stable orbit of the point; the differences no orbit decides counted both ways."""
+    n, ok, und = c["points"], c["agree"], c["undecided"]
+    if not n:
+        return "no points"
 
-    neither = ~marked(row) & ~marked(ref)
-    where = np.broadcast_to(neither, row.motion.transpose("branch", ...).shape)
+    def share(k: str) -> str:
+        lo = (ok + c[k] + c["both"]) / n
+        return f"{lo:.1%}" if not und else f"{lo:.1%}-{lo + und / n:.1%}"
+
+    return (f"by the points' own orbits, over {n} points: {_NAMES[0]}'s motion class is right at "
+            f"{share('first')}, {_NAMES[1]}' at {share('second')} ({und} differences with no nT class "
+            "on either side: undecided)")
+
+
+def _orbit_checks(spec, yname: str, y: float, row, ref, workers: int, where: str) -> Counter:
+    """The Floquet checks of the row's differing classes (where neither sweep's branches differ,
+    or everywhere); their verdicts counted (:func:`cosim.map_verdicts.verdict_counts`), with the
+    points checked, the points of equal class and the differences no orbit decides."""
+    from cosim.map_agreement import marked
+    from cosim.map_verdicts import orbit_checks, period_of, verdict_counts
+
+    shape = row.motion.transpose("branch", ...).shape
+    mask = np.ones(shape, bool) if where == "all" else np.broadcast_to(~marked(row) & ~marked(ref), shape)
+    a = row.motion.transpose("branch", ...).values
+    b = ref.motion.transpose("branch", ...).values
+    periodic = np.vectorize(lambda m: period_of(m) is not None)
     t0 = time.perf_counter()
-    out = orbit_checks(spec.fmu, spec.base.replace(**{yname: y}), row, ref, where, workers=workers)
+    out = orbit_checks(spec.fmu, spec.base.replace(**{yname: y}), row, ref, mask, workers=workers)
     for c in out:
         print("  " + c.text(_NAMES))
     counts = verdict_counts(out)
     print(f"  {len(out)} orbits shot in {time.perf_counter() - t0:.1f} s: {_tally(counts)}")
+    counts.update(points=int(mask.sum()), agree=int((mask & (a == b)).sum()),
+                  undecided=int((mask & (a != b) & ~periodic(a) & ~periodic(b)).sum()))
+    print(f"  {_right(counts)}")
     return counts
-
 
 if __name__ == "__main__":
     main()
