@@ -21,7 +21,7 @@ import xarray as xr
 
 from gearbox_fmu.parameters import Parameters
 
-from .maps import axis_display, cell_edges, motion_label
+from .maps import axis_display, cell_edges, display_unit, motion_label
 
 #: the paper's impact classes (section 3)
 IMPACT_TEXT = {"I": "no impact", "II": "single-sided impact", "III": "double-sided impact"}
@@ -53,7 +53,7 @@ def select(ds: xr.Dataset, at: dict[str, float]) -> MapPoint:
         lo, hi = cell_edges(order)[[0, -1]]
         if not lo <= x <= hi:
             shown, label = axis_display(ds, a)
-            f = float(v[0] / shown[0]) if shown[0] != 0 else 1.0
+            f = display_unit(ds, a)[1]
             raise ValueError(f"{a} = {x / f:g} is off the grid: {label} runs from {shown.min():g} to "
                              f"{shown.max():g}")
         index[a] = int(np.argmin(np.abs(v - x)))
@@ -90,8 +90,7 @@ class MapPoint:
             shown, label = axis_display(self.ds, a)
             s = f"{label.rsplit(' [', 1)[0]} = {float(shown):.6g} {label.rsplit('[', 1)[1].rstrip(']')}"
             if a in self.asked:
-                f = float(self.ds[a].values) / float(shown) if float(shown) != 0 else 1.0
-                asked = self.asked[a] / f
+                asked = self.asked[a] / display_unit(self.ds, a)[1]
                 if not np.isclose(asked, float(shown), rtol=1e-9, atol=0.0):
                     s += f" (nearest to {asked:g})"
             parts.append(s)

@@ -158,12 +158,18 @@ def motion_colours(classes: list[str]) -> list[str]:
     return out
 
 
-def axis_display(ds, name: str) -> tuple[np.ndarray, str]:
-    """Display values and label of an axis: '<description> <name> [unit]'."""
+def display_unit(ds, name: str) -> tuple[str, float]:
+    """The display unit of an axis (the sweep's ``display_units``, else µm for lengths, else SI)
+    and its size in SI."""
     units = json.loads(ds.attrs.get("display_units", "{}"))
     si = si_unit(name)
     unit = units.get(name) or {"m": "um", "N.m": "N.m"}.get(si, si)
-    f = axis_values(name, [1.0], unit)[0]
+    return unit, axis_values(name, [1.0], unit)[0]
+
+
+def axis_display(ds, name: str) -> tuple[np.ndarray, str]:
+    """Display values and label of an axis: '<description> <name> [unit]'."""
+    unit, f = display_unit(ds, name)
     desc = {f.name: f.metadata["description"] for f in dataclasses.fields(Parameters)}[name]
     return ds[name].values / f, f"{desc} {name} [{UNIT_LABELS.get(unit, unit)}]"
 

@@ -96,3 +96,10 @@ def test_the_poincare_section_of_each_branch_is_drawn(tmp_path):
     assert "[µm]" in axes[0].get_xlabel() and "[mm/s]" in axes[0].get_ylabel()
     path = pt.plot(tmp_path / "point.png")
     assert path.stat().st_size > 10_000
+
+
+def test_an_axis_from_zero_is_shown_in_its_display_unit():
+    ds = grid().assign_coords(er=[0.0, 30e-6])
+    assert "er = 0 µm (nearest to 1)" in select(ds, {"omega1": 100.0, "er": 1e-6}).text()
+    with pytest.raises(ValueError, match=r"er = 50 is off the grid: .* runs from 0 to 30"):
+        select(ds, {"omega1": 100.0, "er": 50e-6})
