@@ -7,8 +7,10 @@ test, d2), its transient and record (periods and seconds, settled or not, jumps)
 against the backlash b and the worker time, and draws the stored Poincaré section of each branch
 (:meth:`MapPoint.plot`: x1 against ẋ1, and x1 against the period: a repeating, drifting,
 turning or scattered sequence).
-``gearbox-cosim sweep --store S --at NAME=VALUE[@UNIT] ...`` prints it (and draws it with
-``--figure``).
+:meth:`MapPoint.orbits` shoots each branch's nT class as an orbit through the FMU and prints its
+Floquet multipliers (:func:`cosim.map_verdicts.check_orbit`): whether the class is an attractor
+of the point. ``gearbox-cosim sweep --store S --at NAME=VALUE[@UNIT] ...`` prints it (with
+``--orbit`` the orbits, with ``--figure`` the section).
 """
 
 from __future__ import annotations
@@ -74,6 +76,48 @@ class MapPoint:
 
     def branch(self, name: str) -> xr.Dataset:
         return self.ds.sel(branch=name) if name else self.ds
+
+    def parameters(self) -> Parameters:
+        """The point's parameters: the sweep's base values (its ``param.*`` attributes, Table 1's
+        for the rest) with the axes' values."""
+        base = {k[len("param."):]: v for k, v in self.ds.attrs.items() if k.startswith("param.")}
+        ints = {k for k, v in Parameters().as_dict().items() if isinstance(v, int)}
+        base = {k: int(v) if k in ints else float(v) for k, v in base.items()}
+        return Parameters().replace(**base).replace(**{a: float(self.ds[a].values) for a in self.axes})
+
+    def orbits(self, fmu_path, workers: int = 1, h_max: float = 2.0e-5) -> str:
+        """Each branch's nT class shot as an orbit through the FMU from the end state it stored
+        (:func:`cosim.map_verdicts.check_orbit`, at the studies' step ``h_max``), its Floquet
+        multipliers: whether the class is an attractor of the point. One line a branch."""
+        from .map_verdicts import check_orbit, period_of
+        from .orbit_fmu import PeriodMapFMU
+        from .shooting import ShootingMap
+
+        p = self.parameters()
+        lines = []
+        with PeriodMapFMU(fmu_path, h_max=h_max, name="point") as fmu:
+            pm = ShootingMap(fmu, workers=workers)
+            try:
+                for name in self.branches:
+                    d = self.branch(name)
+                    head = f"{name} branch" if name else "the point"
+                    n = period_of(str(d["motion"].values)) if str(d["status"].values) == "ok" else None
+                    if n is None:
+                        lines.append(f"{head}: {d['motion'].values}, no periodic orbit to shoot")
+                        continue
+                    found, r, closes, note = check_orbit(pm, p, d["y_end"].values, n)
+                    if not found:
+                        lines.append(f"{head}: no {n}T orbit found from its end state ({note})")
+                        continue
+                    s = f"{head}: the {n}T orbit has |μ|max {r:.4f} ({'stable' if r < 1 else 'unstable'})"
+                    if closes is not None:
+                        s += f"; it closes after {closes} period(s): the {closes}T orbit"
+                    elif r < 1:
+                        s += f"; a deviation decays to {r ** 100:.2g} of itself in 100 periods"
+                    lines.append(s)
+            finally:
+                pm.close()
+        return "\n".join(lines)
 
     def param(self, name: str) -> float:
         """A parameter of the point (SI): its axis value, else the sweep's base value, else Table 1's."""

@@ -94,7 +94,7 @@ def orbit_checks(fmu_path, base: Parameters, first: xr.Dataset, second: xr.Datas
     each nT class of the two is shot from its own sweep's end state at ``base`` with ``x`` set
     (at the studies' step ``h_max``); a point where both say nT is shot for each."""
     from .orbit_fmu import PeriodMapFMU
-    from .shooting import ShootingError, ShootingMap, residual, shoot
+    from .shooting import ShootingMap
 
     a = first.transpose("branch", x, ...)
     b = second.transpose("branch", x, ...)
@@ -112,36 +112,31 @@ def orbit_checks(fmu_path, base: Parameters, first: xr.Dataset, second: xr.Datas
                     n = period_of(classes[k])
                     if n is None:
                         continue
-                    y = np.asarray(ds.y_end.values[i, j], float)
-                    try:
-                        o = shoot(pm, p, y, n, where=f"{x}={w:.6g}")
-                    except ShootingError as exc:
-                        out.append(OrbitCheck(w, br, classes, k, n, False, math.nan, None, str(exc)))
-                        continue
-                    d_closes = None
-                    for d in range(1, n):
-                        # (the free coordinates: the free rotation's drift is fixed over nT only)
-                        if n % d == 0 and np.linalg.norm(residual(pm, p, o.z0, d)[0][:14]) <= CLOSES:
-                            d_closes = d
-                            break
+                    found, radius, d_closes, note = check_orbit(pm, p, ds.y_end.values[i, j], n)
                     other = None
-                    if d_closes is None and period_of(classes[1 - k]) is None:
-                        other = _radius_from(pm, p, np.asarray((b, a)[k].y_end.values[i, j], float), n)
-                    out.append(OrbitCheck(w, br, classes, k, n, True, o.floquet.radius, d_closes,
-                                          from_other=other))
+                    if found and d_closes is None and period_of(classes[1 - k]) is None:
+                        other = check_orbit(pm, p, (b, a)[k].y_end.values[i, j], n)[1]
+                    out.append(OrbitCheck(w, br, classes, k, n, found, radius, d_closes, note, other))
         finally:
             pm.close()
     return out
 
 
-def _radius_from(pm, p: Parameters, y: np.ndarray, n: int) -> float:
-    """|μ|max of the nT orbit that shooting finds from ``y`` (NaN when it finds none)."""
-    from .shooting import ShootingError, shoot
+def check_orbit(pm, p: Parameters, y: np.ndarray, n: int) -> tuple[bool, float, int | None, str]:
+    """The nT orbit that shooting (:func:`cosim.shooting.shoot`, on the period map ``pm``) finds
+    from the state ``y`` at ``p``: (found, largest elastic |μ| or NaN, the d < n after which it
+    closes or None, why none was found)."""
+    from .shooting import ShootingError, residual, shoot
 
     try:
-        return shoot(pm, p, y, n).floquet.radius
-    except ShootingError:
-        return math.nan
+        o = shoot(pm, p, np.asarray(y, float), n, where=f"omega1={p.omega1:.6g}")
+    except ShootingError as exc:
+        return False, math.nan, None, str(exc)
+    for d in range(1, n):
+        # (the free coordinates: the free rotation's drift is fixed over nT only)
+        if n % d == 0 and np.linalg.norm(residual(pm, p, o.z0, d)[0][:14]) <= CLOSES:
+            return True, o.floquet.radius, d, ""
+    return True, o.floquet.radius, None, ""
 
 
 def point_verdicts(checks: list[OrbitCheck]) -> dict[tuple[float, str], str]:

@@ -299,6 +299,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "axis), every branch: classes, reasons, indicators, transient, cost; with --figure also draw "
         "its Poincaré section",
     )
+    p.add_argument("--orbit", action="store_true",
+                   help="with --at: also shoot each branch's nT orbit through the FMU (--fmu) and print its "
+                   "Floquet multipliers (is the class an attractor of the point?)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -400,6 +403,8 @@ def _show_point(args: argparse.Namespace) -> int:
         raise ValueError("--at: an axis is given twice")
     pt = select(Store.read(args.store).load(), dict(args.at))
     print(pt.text())
+    if args.orbit:
+        print(pt.orbits(args.fmu))
     if args.figure:
         print(f"wrote {pt.plot(args.figure)}")
     return 0

@@ -103,3 +103,11 @@ def test_an_axis_from_zero_is_shown_in_its_display_unit():
     assert "er = 0 µm (nearest to 1)" in select(ds, {"omega1": 100.0, "er": 1e-6}).text()
     with pytest.raises(ValueError, match=r"er = 50 is off the grid: .* runs from 0 to 30"):
         select(ds, {"omega1": 100.0, "er": 50e-6})
+
+
+def test_the_points_parameters_are_the_sweeps_base_with_its_axes():
+    ds = grid()
+    ds.attrs.update({"param.Tdr": 600.0, "param.z1": 20})
+    p = select(ds, {"omega1": 120.0, "er": 10e-6}).parameters()
+    assert (p.omega1, p.er, p.b, p.Tdr, p.z1) == (120.0, 10e-6, 5e-5, 600.0, 20)
+    assert isinstance(p.z1, int)

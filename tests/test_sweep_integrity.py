@@ -394,7 +394,7 @@ def test_a_maps_point_is_printed_and_drawn_from_its_store(small_map, tmp_path):
     store = rep.store.path
     fig = tmp_path / "point.png"
     cmd = [sys.executable, "-m", "cosim.cli", "sweep", "--store", str(store), "--at", "omega1=305",
-           "--at", "er=39@um", "--figure", str(fig)]
+           "--at", "er=39@um", "--figure", str(fig), "--orbit"]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     pt = ds.sel(omega1=304.0, er=40e-6)
@@ -402,6 +402,10 @@ def test_a_maps_point_is_printed_and_drawn_from_its_store(small_map, tmp_path):
         at = pt.sel(branch=b)
         assert f"{b} branch: {at.motion.item()}, impact {at.impact.item()}" in r.stdout
     assert "omega1 = 304 rad/s (nearest to 305)" in r.stdout and "er = 40 µm (nearest to 39)" in r.stdout
+    for b in ("up", "down"):  # --orbit: each branch's nT class shot through the FMU
+        m = str(pt.motion.sel(branch=b).item())
+        expect = f"{b} branch: the {m[:-1]}T orbit has |μ|max" if m.endswith("T") else f"{b} branch: {m}, no"
+        assert expect in r.stdout
     assert fig.stat().st_size > 10_000
     bad = subprocess.run(cmd[:6] + ["--at", "Tdr=300"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "Tdr: not an axis" in bad.stderr and "Traceback" not in bad.stderr
