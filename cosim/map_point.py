@@ -119,14 +119,6 @@ class MapPoint:
                 pm.close()
         return "\n".join(lines)
 
-    def param(self, name: str) -> float:
-        """A parameter of the point (SI): its axis value, else the sweep's base value, else Table 1's."""
-        if name in self.axes:
-            return float(self.ds[name].values)
-        if f"param.{name}" in self.ds.attrs:
-            return float(self.ds.attrs[f"param.{name}"])
-        return float(getattr(Parameters(), name))
-
     def where(self) -> str:
         """The point's axis values in display units (and the asked value where the grid's differs)."""
         parts = []
@@ -142,7 +134,7 @@ class MapPoint:
 
     def text(self) -> str:
         """Each branch's classes, their reasons and indicators, its transient, record and cost."""
-        b_m = self.param("b")
+        b_m = self.parameters().b
         lines = [f"point: {self.where()}"]
         for name in self.branches:
             d = self.branch(name)
