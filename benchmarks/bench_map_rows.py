@@ -53,7 +53,7 @@ def main() -> None:
         plot_row_agreement,
         pooled,
     )
-    from cosim.maps import PRESETS, axis_display, study_row
+    from cosim.maps import PRESETS, axis_display, study_row, unit_label
     from cosim.studies import DEFAULT_FMU
     from cosim.sweep import run_sweep
     from cosim.sweep_result import SweepResult
@@ -138,7 +138,7 @@ def main() -> None:
             if a.figure and i == 0:
                 strips = {"the map": row} | {f"the studies' {t:g} s sweep": d for t, d in refs.items()}
                 yv, ylab = axis_display(row, yname)  # the row's value in the map's display unit
-                label = f"{yname} = {float(yv):.4g} {ylab.rsplit('[', 1)[1].rstrip(']')}"
+                label = f"{yname} = {float(yv):.4g} {unit_label(row, yname)}"
                 print(f"wrote {plot_row_agreement(strips, a.figure, title=f'the {a.preset} map at {label}')}")
     if a.orbits:
         print(f"Floquet checks over {len(a.rows)} row(s): {_tally(verdicts)}")
@@ -153,15 +153,18 @@ def main() -> None:
 _NAMES = ("the map", "the studies")
 
 
+#: the verdicts of cosim.map_verdicts.point_verdicts, in words
+_VERDICTS = {"first": _NAMES[0], "second": _NAMES[1], "both": "both (coexisting attractors)",
+             "neither": "neither"}
+
+
 def _tally(c) -> str:
     """Verdict counts (:func:`cosim.map_verdicts.verdict_counts`) in words."""
-    if not any(c[k] for k in ("first", "second", "both", "neither")):
+    n = sum(c[k] for k in _VERDICTS)
+    if not n:
         return "no point to check (no nT class differs)"
-    words = {"first": _NAMES[0], "second": _NAMES[1], "both": "both (coexisting attractors)",
-             "neither": "neither"}
-    n = sum(c[k] for k in ("first", "second", "both", "neither"))
     return (f"{n} points and branches; the point's own orbits support "
-            + ", ".join(f"{words[k]} at {c[k]}" for k in ("first", "second", "both", "neither") if c[k]))
+            + ", ".join(f"{w} at {c[k]}" for k, w in _VERDICTS.items() if c[k]))
 
 
 def _right(c) -> str:

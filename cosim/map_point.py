@@ -23,7 +23,7 @@ import xarray as xr
 
 from gearbox_fmu.parameters import Parameters
 
-from .maps import axis_display, cell_edges, display_unit, motion_label
+from .maps import axis_display, cell_edges, display_unit, motion_label, unit_label
 
 #: the paper's impact classes (section 3)
 IMPACT_TEXT = {"I": "no impact", "II": "single-sided impact", "III": "double-sided impact"}
@@ -89,34 +89,21 @@ class MapPoint:
         """Each branch's nT class shot as an orbit through the FMU from the end state it stored
         (:func:`cosim.map_verdicts.check_orbit`, at the studies' step ``h_max``), its Floquet
         multipliers: whether the class is an attractor of the point. One line a branch."""
-        from .map_verdicts import check_orbit, period_of
-        from .orbit_fmu import PeriodMapFMU
-        from .shooting import ShootingMap
+        from .map_verdicts import check_orbit, orbit_text, period_of, shooting_map
 
         p = self.parameters()
         lines = []
-        with PeriodMapFMU(fmu_path, h_max=h_max, name="point") as fmu:
-            pm = ShootingMap(fmu, workers=workers)
-            try:
-                for name in self.branches:
-                    d = self.branch(name)
-                    head = f"{name} branch" if name else "the point"
-                    n = period_of(str(d["motion"].values)) if str(d["status"].values) == "ok" else None
-                    if n is None:
-                        lines.append(f"{head}: {d['motion'].values}, no periodic orbit to shoot")
-                        continue
-                    found, r, closes, note = check_orbit(pm, p, d["y_end"].values, n)
-                    if not found:
-                        lines.append(f"{head}: no {n}T orbit found from its end state ({note})")
-                        continue
-                    s = f"{head}: the {n}T orbit has |μ|max {r:.4f} ({'stable' if r < 1 else 'unstable'})"
-                    if closes is not None:
-                        s += f"; it closes after {closes} period(s): the {closes}T orbit"
-                    elif r < 1:
-                        s += f"; a deviation decays to {r ** 100:.2g} of itself in 100 periods"
-                    lines.append(s)
-            finally:
-                pm.close()
+        with shooting_map(fmu_path, h_max, workers, "point") as pm:
+            for name in self.branches:
+                d = self.branch(name)
+                head = f"{name} branch" if name else "the point"
+                n = period_of(str(d["motion"].values)) if str(d["status"].values) == "ok" else None
+                if n is None:
+                    lines.append(f"{head}: {d['motion'].values}, no periodic orbit to shoot")
+                    continue
+                found, r, closes, note = check_orbit(pm, p, d["y_end"].values, n)
+                lines.append(f"{head}: the {n}T orbit has {orbit_text(r, closes)}" if found
+                             else f"{head}: no {n}T orbit found from its end state ({note})")
         return "\n".join(lines)
 
     def where(self) -> str:
@@ -124,7 +111,7 @@ class MapPoint:
         parts = []
         for a in self.axes:
             shown, label = axis_display(self.ds, a)
-            s = f"{label.rsplit(' [', 1)[0]} = {float(shown):.6g} {label.rsplit('[', 1)[1].rstrip(']')}"
+            s = f"{label.rsplit(' [', 1)[0]} = {float(shown):.6g} {unit_label(self.ds, a)}"
             if a in self.asked:
                 asked = self.asked[a] / display_unit(self.ds, a)[1]
                 if not np.isclose(asked, float(shown), rtol=1e-9, atol=0.0):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,11 +74,8 @@ class OrbitCheck:
                 f"{names[1]} {self.classes[1]}; {who}'s {self.n}T orbit")
         if not self.found:
             return f"{head} not found ({self.note})"
-        s = f"{head}: |μ|max {self.radius:.4f} ({'stable' if self.radius < 1 else 'unstable'})"
-        if self.closes_after is not None:
-            s += f", closes after {self.closes_after} period(s): the {self.closes_after}T orbit"
-        elif self.radius < 1:
-            s += f", a deviation decays to {self.radius ** 100:.2g} in 100 periods"
+        s = f"{head}: {orbit_text(self.radius, self.closes_after)}"
+        if self.closes_after is None and self.radius < 1:
             if self.from_other is not None:
                 r = self.from_other
                 s += f"; from {names[1 - self.shot]}' state: " + (
@@ -93,33 +91,51 @@ def orbit_checks(fmu_path, base: Parameters, first: xr.Dataset, second: xr.Datas
     whose motion classes differ in the two rows (Datasets over branch and ``x``, with ``y_end``):
     each nT class of the two is shot from its own sweep's end state at ``base`` with ``x`` set
     (at the studies' step ``h_max``); a point where both say nT is shot for each."""
-    from .orbit_fmu import PeriodMapFMU
-    from .shooting import ShootingMap
-
     a = first.transpose("branch", x, ...)
     b = second.transpose("branch", x, ...)
     out: list[OrbitCheck] = []
-    with PeriodMapFMU(fmu_path, h_max=h_max, name="verdicts") as fmu:
+    with shooting_map(fmu_path, h_max, workers, "verdicts") as pm:
+        differ = np.asarray(where) & (a.motion.values != b.motion.values)
+        for i, j in zip(*np.nonzero(differ), strict=True):
+            br = str(a.branch.values[i])
+            w = float(a[x].values[j])
+            p = base.replace(**{x: w})
+            classes = (str(a.motion.values[i, j]), str(b.motion.values[i, j]))
+            for k, ds in enumerate((a, b)):
+                n = period_of(classes[k])
+                if n is None:
+                    continue
+                found, radius, d_closes, note = check_orbit(pm, p, ds.y_end.values[i, j], n)
+                other = None
+                if found and d_closes is None and period_of(classes[1 - k]) is None:
+                    other = check_orbit(pm, p, (b, a)[k].y_end.values[i, j], n)[1]
+                out.append(OrbitCheck(w, br, classes, k, n, found, radius, d_closes, note, other))
+    return out
+
+
+@contextmanager
+def shooting_map(fmu_path, h_max: float = 2.0e-5, workers: int = 1, name: str = "orbits"):
+    """A :class:`cosim.shooting.ShootingMap` over a period-map instance of the FMU at ``fmu_path``
+    (step bound ``h_max``, ``workers`` processes for the perturbed runs), closed on exit."""
+    from .orbit_fmu import PeriodMapFMU
+    from .shooting import ShootingMap
+
+    with PeriodMapFMU(fmu_path, h_max=h_max, name=name) as fmu:
         pm = ShootingMap(fmu, workers=workers)
         try:
-            differ = np.asarray(where) & (a.motion.values != b.motion.values)
-            for i, j in zip(*np.nonzero(differ), strict=True):
-                br = str(a.branch.values[i])
-                w = float(a[x].values[j])
-                p = base.replace(**{x: w})
-                classes = (str(a.motion.values[i, j]), str(b.motion.values[i, j]))
-                for k, ds in enumerate((a, b)):
-                    n = period_of(classes[k])
-                    if n is None:
-                        continue
-                    found, radius, d_closes, note = check_orbit(pm, p, ds.y_end.values[i, j], n)
-                    other = None
-                    if found and d_closes is None and period_of(classes[1 - k]) is None:
-                        other = check_orbit(pm, p, (b, a)[k].y_end.values[i, j], n)[1]
-                    out.append(OrbitCheck(w, br, classes, k, n, found, radius, d_closes, note, other))
+            yield pm
         finally:
             pm.close()
-    return out
+
+
+def orbit_text(radius: float, closes_after: int | None) -> str:
+    """What an orbit found by :func:`check_orbit` is, in words."""
+    s = f"|μ|max {radius:.4f} ({'stable' if radius < 1 else 'unstable'})"
+    if closes_after is not None:
+        return s + f", closes after {closes_after} period(s): the {closes_after}T orbit"
+    if radius < 1:
+        s += f", a deviation decays to {radius ** 100:.2g} of itself in 100 periods"
+    return s
 
 
 def check_orbit(pm, p: Parameters, y: np.ndarray, n: int) -> tuple[bool, float, int | None, str]:

@@ -167,11 +167,17 @@ def display_unit(ds, name: str) -> tuple[str, float]:
     return unit, axis_values(name, [1.0], unit)[0]
 
 
+def unit_label(ds, name: str) -> str:
+    """The printed form of an axis's display unit ('µm', 'N·m', 'rad/s', ...)."""
+    unit = display_unit(ds, name)[0]
+    return UNIT_LABELS.get(unit, unit)
+
+
 def axis_display(ds, name: str) -> tuple[np.ndarray, str]:
     """Display values and label of an axis: '<description> <name> [unit]'."""
-    unit, f = display_unit(ds, name)
+    f = display_unit(ds, name)[1]
     desc = {f.name: f.metadata["description"] for f in dataclasses.fields(Parameters)}[name]
-    return ds[name].values / f, f"{desc} {name} [{UNIT_LABELS.get(unit, unit)}]"
+    return ds[name].values / f, f"{desc} {name} [{unit_label(ds, name)}]"
 
 
 def cell_edges(v: np.ndarray) -> np.ndarray:
